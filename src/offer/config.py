@@ -1,0 +1,94 @@
+"""The hyper-parameters of one training run, resolved from defaults, the task and the user."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Any
+
+ALGOS = ("offer", "pg")
+ALPHA_SCHEDULES = ("constant", "robbins-monro")
+
+
+class ConfigError(ValueError):
+    """A configuration value that cannot be used; the message names it."""
+
+
+@dataclass(frozen=True)
+class Config:
+    """Everything a run of Alg. 3 needs besides the task; see README for each field."""
+
+    algo: str = "offer"
+    episodes: int = 10_000
+    batch_size: int = 1
+    gamma: float = 1.0
+    alpha: float = 0.1
+    alpha_schedule: str = "constant"
+    alpha_tau: float = 1000.0
+    alpha_power: float = 0.6
+    damping: float = 1e-2
+    baseline_lr: float = 0.05
+    proposal_lr: float = 0.05
+    proposal_b1: float = 0.9
+    proposal_b2: float = 0.999
+    proposal_init: float = 0.5
+    q_min: float = 1e-3
+    eval_every: int = 250
+    eval_episodes: int = 10
+
+    def replace(self, **changes: Any) -> Config:
+        """A copy with some fields changed, validated."""
+        unknown = set(changes) - {f.name for f in dataclasses.fields(self)}
+        if unknown:
+            raise ConfigError(f"unknown config field(s): {', '.join(sorted(unknown))}")
+        typed = {k: _coerce(k, type(getattr(self, k)), v) for k, v in changes.items()}
+        return dataclasses.replace(self, **typed).validated()
+
+    def validated(self) -> Config:
+        """Self, after checking every field; raises ConfigError naming the first bad one."""
+        if self.algo not in ALGOS:
+            raise ConfigError(f"unknown algo {self.algo!r}; choose from {', '.join(ALGOS)}")
+        if self.alpha_schedule not in ALPHA_SCHEDULES:
+            raise ConfigError(f"unknown alpha_schedule {self.alpha_schedule!r}; "
+                              f"choose from {', '.join(ALPHA_SCHEDULES)}")
+        for name in ("episodes", "batch_size", "eval_every", "eval_episodes"):
+            if getattr(self, name) < 1:
+                raise ConfigError(f"{name} must be >= 1, got {getattr(self, name)}")
+        if self.episodes % self.eval_every:
+            raise ConfigError(f"episodes ({self.episodes}) must be a multiple of eval_every "
+                              f"({self.eval_every})")
+        for name in ("alpha", "alpha_tau", "proposal_lr"):
+            if not getattr(self, name) > 0:
+                raise ConfigError(f"{name} must be > 0, got {getattr(self, name)}")
+        if not 0.5 < self.alpha_power <= 1.0:
+            raise ConfigError(f"alpha_power must be in (0.5, 1] (Robbins-Monro), "
+                              f"got {self.alpha_power}")
+        if self.damping < 0:
+            raise ConfigError(f"damping must be >= 0, got {self.damping}")
+        if not 0.0 < self.gamma <= 1.0:
+            raise ConfigError(f"gamma must be in (0, 1], got {self.gamma}")
+        if not 0.0 < self.baseline_lr <= 1.0:
+            raise ConfigError(f"baseline_lr must be in (0, 1], got {self.baseline_lr}")
+        for name in ("proposal_b1", "proposal_b2"):
+            if not 0.0 <= getattr(self, name) < 1.0:
+                raise ConfigError(f"{name} must be in [0, 1), got {getattr(self, name)}")
+        if not 0.0 < self.q_min < 0.5:
+            raise ConfigError(f"q_min must be in (0, 0.5), got {self.q_min}")
+        if not self.q_min <= self.proposal_init <= 1.0 - self.q_min:
+            raise ConfigError(f"proposal_init must be a probability in [q_min, 1 - q_min] = "
+                              f"[{self.q_min}, {1 - self.q_min}], got {self.proposal_init}")
+        return self
+
+    def to_dict(self) -> dict[str, Any]:
+        """The fields as a plain dict (for config.json)."""
+        return dataclasses.asdict(self)
+
+
+def _coerce(name: str, kind: type, value: Any) -> Any:
+    """Convert a value (possibly a command-line string) to a field's type."""
+    try:
+        if kind is int and isinstance(value, str):
+            return int(float(value)) if float(value).is_integer() else int(value)
+        return kind(value)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{name} must be {kind.__name__}, got {value!r}") from None

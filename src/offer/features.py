@@ -1,0 +1,63 @@
+"""Tile coding over a box of continuous inputs, as sparse binary features (the paper's theta).
+
+Features are returned sparsely as ``(idx, val)``: the indices of the active features and their
+values, one per tiling. Indices within one call are distinct, which the policies rely on.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+
+@dataclass(frozen=True)
+class TileCoding:
+    """``tilings`` offset grids of ``tiles`` per dimension over [low, high]; ``copies`` sets.
+
+    With ``copies > 1`` the observation entry after the tiled dimensions selects which copy of
+    the tile coding is active (the mountain car's unaliased task duplicates it per event).
+    Tiling i is offset by i/tilings of a tile, times (1, 3, 5, ...) along the dimensions, so
+    each grid has ``tiles + 1`` cells per dimension.
+    """
+
+    low: tuple[float, ...]
+    high: tuple[float, ...]
+    tiles: int = 6
+    tilings: int = 4
+    copies: int = 1
+
+    @property
+    def cells_per_tiling(self) -> int:
+        """Number of cells of one offset grid."""
+        return (self.tiles + 1) ** len(self.low)
+
+    @property
+    def dim(self) -> int:
+        """Total number of features."""
+        return self.copies * self.tilings * self.cells_per_tiling
+
+    @property
+    def active(self) -> int:
+        """Number of active features per observation (one per tiling)."""
+        return self.tilings
+
+    def __call__(self, obs: jax.Array) -> tuple[jax.Array, jax.Array]:
+        """Indices (int32[tilings]) and values (float32[tilings]) of the active tiles."""
+        n = len(self.low)
+        low = jnp.asarray(self.low, jnp.float32)
+        high = jnp.asarray(self.high, jnp.float32)
+        scaled = (jnp.clip(obs[:n], low, high) - low) / (high - low) * self.tiles
+        odd = jnp.asarray(2 * np.arange(n) + 1, jnp.float32)
+        offsets = jnp.arange(self.tilings, dtype=jnp.float32)[:, None] * odd / self.tilings
+        cells = jnp.floor(scaled + (offsets % 1.0)).astype(jnp.int32)
+        cells = jnp.clip(cells, 0, self.tiles)
+        strides = jnp.asarray((self.tiles + 1) ** np.arange(n)[::-1].copy(), jnp.int32)
+        idx = jnp.sum(cells * strides, axis=1)
+        idx = idx + jnp.arange(self.tilings, dtype=jnp.int32) * self.cells_per_tiling
+        if self.copies > 1:
+            copy = jnp.clip(obs[n].astype(jnp.int32), 0, self.copies - 1)
+            idx = idx + copy * self.tilings * self.cells_per_tiling
+        return idx, jnp.ones((self.tilings,), jnp.float32)

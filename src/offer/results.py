@@ -1,0 +1,143 @@
+"""A run directory: config.json, curves.csv and summary.json (written once, loaded back)."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import platform
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from offer.tasks import Task
+from offer.train import Curves
+
+RESULT_FILES = ("config.json", "curves.csv", "summary.json")
+
+
+class ResultsExistError(FileExistsError):
+    """The output directory already holds results."""
+
+
+def check_writable(out: Path, force: bool) -> None:
+    """Refuse an output directory that already holds results, unless ``force``."""
+    if out.exists() and not out.is_dir():
+        raise ResultsExistError(f"output path {out} exists and is not a directory")
+    held = [f for f in RESULT_FILES if (out / f).exists()]
+    if held and not force:
+        raise ResultsExistError(
+            f"output directory {out} already holds results ({', '.join(held)}); "
+            "choose another --out or pass --force to overwrite"
+        )
+
+
+def versions() -> dict[str, str]:
+    """Versions of Python and of the packages that determine the numbers."""
+    found = {"python": platform.python_version()}
+    for pkg in ("offer", "jax", "jaxlib", "optax", "numpy"):
+        try:
+            found[pkg] = metadata.version(pkg)
+        except metadata.PackageNotFoundError:
+            found[pkg] = "not installed"
+    return found
+
+
+def curve_rows(task: Task, curves: Curves) -> list[dict[str, Any]]:
+    """One row per run x evaluation point: algo, run, episode, env_steps, penalties, q's."""
+    strata = task.envvars.stratum_names()
+    rows = []
+    for run in range(curves.penalty.shape[0]):
+        for point, episode in enumerate(curves.episode):
+            row: dict[str, Any] = {
+                "algo": curves.algo, "run": run, "episode": int(episode),
+                "env_steps": int(curves.env_steps[run, point]),
+                "penalty": float(curves.penalty[run, point]),
+            }
+            for s, label in enumerate(strata):
+                row[f"penalty_{label}"] = float(curves.penalty_strata[run, point, s])
+            for v, name in enumerate(task.envvars.names):
+                row[f"q_{name}"] = float(curves.q[run, point, v])
+            rows.append(row)
+    return rows
+
+
+def summarise(task: Task, curves: Curves) -> dict[str, Any]:
+    """Final combined and per-stratum penalties (mean and standard error over runs), final q."""
+    runs = curves.penalty.shape[0]
+
+    def mean_se(x: np.ndarray) -> dict[str, float]:
+        se = float(np.std(x, ddof=1) / np.sqrt(runs)) if runs > 1 else float("nan")
+        return {"mean": float(np.mean(x)), "se": se}
+
+    out: dict[str, Any] = {"runs": runs, "episodes": int(curves.episode[-1]),
+                           "env_steps": mean_se(curves.env_steps[:, -1]),
+                           "penalty": mean_se(curves.penalty[:, -1])}
+    for s, label in enumerate(task.envvars.stratum_names()):
+        out[f"penalty_{label}"] = mean_se(curves.penalty_strata[:, -1, s])
+    for v, name in enumerate(task.envvars.names):
+        out[f"q_{name}"] = mean_se(curves.q[:, -1, v])
+    return out
+
+
+def save_results(
+    out: str | Path, task: Task, config: dict[str, Any], all_curves: list[Curves],
+    force: bool = False,
+) -> Path:
+    """Write config.json, curves.csv and summary.json into ``out`` (each file atomically)."""
+    out = Path(out)
+    check_writable(out, force)
+    out.mkdir(parents=True, exist_ok=True)
+    rows = [row for curves in all_curves for row in curve_rows(task, curves)]
+    _atomic_write(out / "config.json", json.dumps(
+        {**config, "task": task.name, "versions": versions()}, indent=2))
+    with _atomic(out / "curves.csv") as tmp, open(tmp, "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    _atomic_write(out / "summary.json", json.dumps(
+        {c.algo: summarise(task, c) for c in all_curves}, indent=2))
+    return out
+
+
+def load_results(out: str | Path) -> dict[str, Any]:
+    """Read a run directory back: config, summary and curves (column name -> numpy array)."""
+    out = Path(out)
+    missing = [f for f in RESULT_FILES if not (out / f).exists()]
+    if missing:
+        raise FileNotFoundError(f"{out} is not a results directory (missing {', '.join(missing)})")
+    with open(out / "curves.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    columns = {k: np.array([r[k] for r in rows]) for k in rows[0]}
+    curves = {k: (v if k == "algo" else v.astype(np.int64 if k in ("run", "episode", "env_steps")
+                                                 else np.float64)) for k, v in columns.items()}
+    return {
+        "config": json.loads((out / "config.json").read_text()),
+        "summary": json.loads((out / "summary.json").read_text()),
+        "curves": curves,
+    }
+
+
+class _atomic:
+    """Context manager yielding a temporary path that replaces ``path`` on success."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.tmp = path.with_name(f".{path.name}.tmp")
+
+    def __enter__(self) -> Path:
+        return self.tmp
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is None:
+            os.replace(self.tmp, self.path)
+        elif self.tmp.exists():
+            self.tmp.unlink()
+
+
+def _atomic_write(path: Path, text: str) -> None:
+    """Write text to path atomically."""
+    with _atomic(path) as tmp:
+        tmp.write_text(text)

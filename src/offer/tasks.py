@@ -1,0 +1,65 @@
+"""The paper's tasks: an environment, its environment variables, features, policy, defaults."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field, replace
+from typing import Any
+
+from offer.config import ConfigError
+from offer.envs import MountainCar
+from offer.envvars import BernoulliProduct
+from offer.features import TileCoding
+from offer.policies import LinearSoftmax
+
+
+@dataclass(frozen=True, eq=False)
+class Task:
+    """What Alg. 3 needs to know about a problem; bring your own by constructing one."""
+
+    name: str
+    env: Any
+    envvars: BernoulliProduct
+    features: TileCoding
+    policy: LinearSoftmax
+    defaults: dict[str, Any] = field(default_factory=dict)
+    description: str = ""
+
+    def with_p(self, **p: float) -> Task:
+        """The same task with some true probabilities of environment variables replaced."""
+        return replace(self, envvars=self.envvars.with_p(**p))
+
+
+def _mountain_car(aliased: bool) -> Task:
+    """Mountain car with a rare event; aliased tasks share features across events."""
+    features = TileCoding(low=(-1.2, -0.07), high=(0.6, 0.07), tiles=6, tilings=4,
+                          copies=1 if aliased else 2)
+    name = "mountain-car-aliased" if aliased else "mountain-car-unaliased"
+    how = ("one tile coding shared by both events, flag unobserved" if aliased
+           else "the flag is observed and the tile coding is duplicated per event")
+    return Task(
+        name=name,
+        env=MountainCar(observe_event=not aliased),
+        envvars=BernoulliProduct(("rare",), (0.01,), stratum_labels=("normal", "rare")),
+        features=features,
+        policy=LinearSoftmax(features.dim, 3),
+        defaults={},
+        description=f"Figure 1{'b' if aliased else 'a'}: mountain car, P(rare)=0.01, {how}",
+    )
+
+
+_REGISTRY = {
+    "mountain-car-unaliased": lambda: _mountain_car(aliased=False),
+    "mountain-car-aliased": lambda: _mountain_car(aliased=True),
+}
+
+
+def tasks() -> list[str]:
+    """Names of the built-in tasks."""
+    return list(_REGISTRY)
+
+
+def make(name: str) -> Task:
+    """The built-in task called ``name``."""
+    if name not in _REGISTRY:
+        raise ConfigError(f"unknown task {name!r}; choose from {', '.join(_REGISTRY)}")
+    return _REGISTRY[name]()
