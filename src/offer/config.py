@@ -49,20 +49,24 @@ class Config:
         if self.algo not in ALGOS:
             raise ConfigError(f"unknown algo {self.algo!r}; choose from {', '.join(ALGOS)}")
         if self.alpha_schedule not in ALPHA_SCHEDULES:
-            raise ConfigError(f"unknown alpha_schedule {self.alpha_schedule!r}; "
-                              f"choose from {', '.join(ALPHA_SCHEDULES)}")
+            raise ConfigError(
+                f"unknown alpha_schedule {self.alpha_schedule!r}; "
+                f"choose from {', '.join(ALPHA_SCHEDULES)}"
+            )
         for name in ("episodes", "batch_size", "eval_every", "eval_episodes"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"{name} must be >= 1, got {getattr(self, name)}")
         if self.episodes % self.eval_every:
-            raise ConfigError(f"episodes ({self.episodes}) must be a multiple of eval_every "
-                              f"({self.eval_every})")
+            raise ConfigError(
+                f"episodes ({self.episodes}) must be a multiple of eval_every ({self.eval_every})"
+            )
         for name in ("alpha", "alpha_tau", "proposal_lr"):
             if not getattr(self, name) > 0:
                 raise ConfigError(f"{name} must be > 0, got {getattr(self, name)}")
         if not 0.5 < self.alpha_power <= 1.0:
-            raise ConfigError(f"alpha_power must be in (0.5, 1] (Robbins-Monro), "
-                              f"got {self.alpha_power}")
+            raise ConfigError(
+                f"alpha_power must be in (0.5, 1] (Robbins-Monro), got {self.alpha_power}"
+            )
         if self.damping < 0:
             raise ConfigError(f"damping must be >= 0, got {self.damping}")
         if not 0.0 < self.gamma <= 1.0:
@@ -75,8 +79,10 @@ class Config:
         if not 0.0 < self.q_min < 0.5:
             raise ConfigError(f"q_min must be in (0, 0.5), got {self.q_min}")
         if not self.q_min <= self.proposal_init <= 1.0 - self.q_min:
-            raise ConfigError(f"proposal_init must be a probability in [q_min, 1 - q_min] = "
-                              f"[{self.q_min}, {1 - self.q_min}], got {self.proposal_init}")
+            raise ConfigError(
+                f"proposal_init must be a probability in [q_min, 1 - q_min] = "
+                f"[{self.q_min}, {1 - self.q_min}], got {self.proposal_init}"
+            )
         return self
 
     def to_dict(self) -> dict[str, Any]:

@@ -64,8 +64,9 @@ class BernoulliProduct:
         """The same variables with some true probabilities replaced."""
         unknown = set(p) - set(self.names)
         if unknown:
-            raise ValueError(f"unknown environment variable(s) {sorted(unknown)}; "
-                             f"known: {list(self.names)}")
+            raise ValueError(
+                f"unknown environment variable(s) {sorted(unknown)}; known: {list(self.names)}"
+            )
         new = tuple(float(p.get(n, q)) for n, q in zip(self.names, self.p, strict=True))
         return BernoulliProduct(self.names, new, self.stratum_labels)
 

@@ -16,8 +16,8 @@ import jax.numpy as jnp
 def scatter(dim: int, idx: jax.Array, rows: jax.Array) -> jax.Array:
     """Add rows (..., k, A) into a dense (dim, A) array at indices idx (..., k)."""
     n_actions = rows.shape[-1]
-    return jnp.zeros((dim, n_actions), rows.dtype).at[idx.reshape(-1)].add(
-        rows.reshape(-1, n_actions)
+    return (
+        jnp.zeros((dim, n_actions), rows.dtype).at[idx.reshape(-1)].add(rows.reshape(-1, n_actions))
     )
 
 

@@ -44,7 +44,7 @@ def gradient_and_hessian(
 
 
 def step_size(alpha: float, schedule: str, tau: float, power: float, i: jax.Array) -> jax.Array:
-    """alpha_i: constant, or Robbins-Monro alpha (tau / (tau + i - 1))^power with power in (0.5, 1]."""
+    """alpha_i: constant, or Robbins-Monro alpha (tau / (tau + i - 1))^power, power in (0.5, 1]."""
     if schedule == "constant":
         return jnp.asarray(alpha, jnp.float32)
     return alpha * (tau / (tau + i.astype(jnp.float32) - 1.0)) ** power

@@ -52,7 +52,9 @@ def curve_rows(task: Task, curves: Curves) -> list[dict[str, Any]]:
     for run in range(curves.penalty.shape[0]):
         for point, episode in enumerate(curves.episode):
             row: dict[str, Any] = {
-                "algo": curves.algo, "run": run, "episode": int(episode),
+                "algo": curves.algo,
+                "run": run,
+                "episode": int(episode),
                 "env_steps": int(curves.env_steps[run, point]),
                 "penalty": float(curves.penalty[run, point]),
             }
@@ -72,9 +74,12 @@ def summarise(task: Task, curves: Curves) -> dict[str, Any]:
         se = float(np.std(x, ddof=1) / np.sqrt(runs)) if runs > 1 else float("nan")
         return {"mean": float(np.mean(x)), "se": se}
 
-    out: dict[str, Any] = {"runs": runs, "episodes": int(curves.episode[-1]),
-                           "env_steps": mean_se(curves.env_steps[:, -1]),
-                           "penalty": mean_se(curves.penalty[:, -1])}
+    out: dict[str, Any] = {
+        "runs": runs,
+        "episodes": int(curves.episode[-1]),
+        "env_steps": mean_se(curves.env_steps[:, -1]),
+        "penalty": mean_se(curves.penalty[:, -1]),
+    }
     for s, label in enumerate(task.envvars.stratum_names()):
         out[f"penalty_{label}"] = mean_se(curves.penalty_strata[:, -1, s])
     for v, name in enumerate(task.envvars.names):
@@ -83,7 +88,10 @@ def summarise(task: Task, curves: Curves) -> dict[str, Any]:
 
 
 def save_results(
-    out: str | Path, task: Task, config: dict[str, Any], all_curves: list[Curves],
+    out: str | Path,
+    task: Task,
+    config: dict[str, Any],
+    all_curves: list[Curves],
     force: bool = False,
 ) -> Path:
     """Write config.json, curves.csv and summary.json into ``out`` (each file atomically)."""
@@ -91,14 +99,17 @@ def save_results(
     check_writable(out, force)
     out.mkdir(parents=True, exist_ok=True)
     rows = [row for curves in all_curves for row in curve_rows(task, curves)]
-    _atomic_write(out / "config.json", json.dumps(
-        {**config, "task": task.name, "versions": versions()}, indent=2))
+    _atomic_write(
+        out / "config.json",
+        json.dumps({**config, "task": task.name, "versions": versions()}, indent=2),
+    )
     with _atomic(out / "curves.csv") as tmp, open(tmp, "w", newline="") as fh:
         writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
         writer.writeheader()
         writer.writerows(rows)
-    _atomic_write(out / "summary.json", json.dumps(
-        {c.algo: summarise(task, c) for c in all_curves}, indent=2))
+    _atomic_write(
+        out / "summary.json", json.dumps({c.algo: summarise(task, c) for c in all_curves}, indent=2)
+    )
     return out
 
 
@@ -111,8 +122,14 @@ def load_results(out: str | Path) -> dict[str, Any]:
     with open(out / "curves.csv", newline="") as fh:
         rows = list(csv.DictReader(fh))
     columns = {k: np.array([r[k] for r in rows]) for k in rows[0]}
-    curves = {k: (v if k == "algo" else v.astype(np.int64 if k in ("run", "episode", "env_steps")
-                                                 else np.float64)) for k, v in columns.items()}
+    curves = {
+        k: (
+            v
+            if k == "algo"
+            else v.astype(np.int64 if k in ("run", "episode", "env_steps") else np.float64)
+        )
+        for k, v in columns.items()
+    }
     return {
         "config": json.loads((out / "config.json").read_text()),
         "summary": json.loads((out / "summary.json").read_text()),

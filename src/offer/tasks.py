@@ -31,11 +31,15 @@ class Task:
 
 def _mountain_car(aliased: bool) -> Task:
     """Mountain car with a rare event; aliased tasks share features across events."""
-    features = TileCoding(low=(-1.2, -0.07), high=(0.6, 0.07), tiles=6, tilings=4,
-                          copies=1 if aliased else 2)
+    features = TileCoding(
+        low=(-1.2, -0.07), high=(0.6, 0.07), tiles=6, tilings=4, copies=1 if aliased else 2
+    )
     name = "mountain-car-aliased" if aliased else "mountain-car-unaliased"
-    how = ("one tile coding shared by both events, flag unobserved" if aliased
-           else "the flag is observed and the tile coding is duplicated per event")
+    how = (
+        "one tile coding shared by both events, flag unobserved"
+        if aliased
+        else "the flag is observed and the tile coding is duplicated per event"
+    )
     return Task(
         name=name,
         env=MountainCar(observe_event=not aliased),

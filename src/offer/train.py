@@ -78,8 +78,14 @@ def make_train(task: Task, config: Config) -> Trainer:
         psi = envvars.psi_from_probs(config.proposal_init) if offer else envvars.psi_true()
         psi = envvars.project(psi, config.q_min) if offer else psi
         return RunState(
-            key, eval_key, theta, init_primary(theta), psi, optimizer.init(psi),
-            init_baseline(envvars.n_strata, task.env.max_steps), jnp.zeros((), jnp.int32),
+            key,
+            eval_key,
+            theta,
+            init_primary(theta),
+            psi,
+            optimizer.init(psi),
+            init_baseline(envvars.n_strata, task.env.max_steps),
+            jnp.zeros((), jnp.int32),
         )
 
     def learn(state: RunState, trajs: Trajectory) -> RunState:
@@ -97,8 +103,13 @@ def make_train(task: Task, config: Config) -> Trainer:
         )
         g = jnp.mean(w[:, None, None] * g_raw, axis=0)
         h = jnp.mean(w[:, None, None] * h_raw, axis=0)
-        alpha_i = step_size(config.alpha, config.alpha_schedule, config.alpha_tau,
-                            config.alpha_power, state.primary.i + 1)
+        alpha_i = step_size(
+            config.alpha,
+            config.alpha_schedule,
+            config.alpha_tau,
+            config.alpha_power,
+            state.primary.i + 1,
+        )
         primary, d_theta = diag_newton_step(state.primary, g, h, alpha_i, config.damping)
         psi, opt_state = state.psi, state.opt_state
         if offer:
@@ -109,11 +120,14 @@ def make_train(task: Task, config: Config) -> Trainer:
             )
         baseline = state.baseline
         for j in range(trajs.z.shape[0]):
-            baseline = update_baseline(baseline, strata[j], q[j], trajs.mask[j],
-                                       config.baseline_lr)
+            baseline = update_baseline(baseline, strata[j], q[j], trajs.mask[j], config.baseline_lr)
         return state._replace(
-            theta=state.theta + d_theta, primary=primary, psi=psi, opt_state=opt_state,
-            baseline=baseline, env_steps=state.env_steps + jnp.sum(trajs.mask).astype(jnp.int32),
+            theta=state.theta + d_theta,
+            primary=primary,
+            psi=psi,
+            opt_state=opt_state,
+            baseline=baseline,
+            env_steps=state.env_steps + jnp.sum(trajs.mask).astype(jnp.int32),
         )
 
     def iteration(state: RunState, _: None) -> tuple[RunState, None]:
@@ -129,8 +143,9 @@ def make_train(task: Task, config: Config) -> Trainer:
     def evaluate(state: RunState) -> tuple[RunState, EvalPoint]:
         eval_key, key = jax.random.split(state.eval_key)
         strata = evaluate_strata(key, task, state.theta, config.eval_episodes)
-        point = EvalPoint(state.env_steps, combine_strata(task, strata), strata,
-                          envvars.probs(state.psi))
+        point = EvalPoint(
+            state.env_steps, combine_strata(task, strata), strata, envvars.probs(state.psi)
+        )
         return state._replace(eval_key=eval_key), point
 
     def chunk(state: RunState) -> tuple[RunState, EvalPoint]:

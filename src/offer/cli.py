@@ -1,0 +1,233 @@
+"""The ``offer`` command: run experiments, plot them, list tasks, and a quick demo."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from offer.config import ALGOS, Config, ConfigError
+from offer.plots import plot_results
+from offer.results import ResultsExistError, check_writable, save_results
+from offer.tasks import Task, make, tasks
+from offer.train import train
+
+DEMO = {"task": "mountain-car-unaliased", "runs": 16, "episodes": 3000, "eval_every": 250}
+
+
+class UsageError(Exception):
+    """A bad command-line argument; reported on one line with exit status 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse that reports errors on one line, naming the problem."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        raise UsageError(message)
+
+
+class Progress:
+    """A one-line progress bar on stderr, drawn only when stderr is a terminal."""
+
+    def __init__(self, label: str, total: int, width: int = 30) -> None:
+        self.label, self.total, self.width = label, total, width
+        self.start = time.perf_counter()
+        self.live = sys.stderr.isatty()
+
+    def __call__(self, done: int) -> None:
+        if not self.live:
+            return
+        frac = done / self.total
+        elapsed = time.perf_counter() - self.start
+        eta = elapsed * (1 - frac) / frac if frac > 0 else float("nan")
+        bar = "#" * round(frac * self.width)
+        sys.stderr.write(
+            f"\r{self.label:<28} [{bar:<{self.width}}] {done}/{self.total} "
+            f"episodes  {elapsed:5.0f}s elapsed, ~{eta:4.0f}s left "
+        )
+        if done >= self.total:
+            sys.stderr.write("\n")
+        sys.stderr.flush()
+
+
+def _parse_assignments(items: list[str], what: str) -> dict[str, str]:
+    """NAME=VALUE strings into a dict."""
+    out = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        if not sep or not name:
+            raise UsageError(f"{what} expects NAME=VALUE, got {item!r}")
+        out[name] = value
+    return out
+
+
+def _task_from_args(name: str, p_items: list[str]) -> Task:
+    """The named task with any --p overrides of true probabilities."""
+    task = make(name)
+    overrides = {}
+    for var, value in _parse_assignments(p_items, "--p").items():
+        try:
+            overrides[var] = float(value)
+        except ValueError:
+            raise UsageError(f"--p {var}: {value!r} is not a number") from None
+    try:
+        return task.with_p(**overrides) if overrides else task
+    except ValueError as err:
+        raise UsageError(str(err)) from None
+
+
+def _configs(task: Task, args: argparse.Namespace) -> list[Config]:
+    """One validated Config per requested algorithm."""
+    algos = [a.strip() for a in args.algo.split(",") if a.strip()]
+    for algo in algos:
+        if algo not in ALGOS:
+            raise UsageError(f"unknown algo {algo!r}; choose from {', '.join(ALGOS)}")
+    if not algos:
+        raise UsageError("--algo needs at least one algorithm")
+    if len(set(algos)) != len(algos):
+        raise UsageError(f"--algo lists an algorithm twice: {args.algo}")
+    if args.runs < 1:
+        raise UsageError(f"--runs must be >= 1, got {args.runs}")
+    changes: dict[str, Any] = {**task.defaults, **_parse_assignments(args.set, "--set")}
+    for flag in ("episodes", "eval_every", "eval_episodes"):
+        if getattr(args, flag) is not None:
+            changes[flag] = getattr(args, flag)
+    try:
+        base = Config().replace(**changes)
+        return [base.replace(algo=a) for a in algos]
+    except ConfigError as err:
+        raise UsageError(str(err)) from None
+
+
+def run_experiment(
+    task: Task, configs: list[Config], runs: int, seed: int, out: Path, force: bool
+) -> dict[str, Any]:
+    """Train every config, save the results and the figure; return the summary."""
+    check_writable(out, force)
+    all_curves, timings = [], {}
+    for config in configs:
+        start = time.perf_counter()
+        progress = Progress(f"{task.name} {config.algo}", config.episodes)
+        all_curves.append(train(task, config, runs=runs, seed=seed, progress=progress))
+        timings[config.algo] = round(time.perf_counter() - start, 2)
+    resolved = {
+        "runs": runs,
+        "seed": seed,
+        "configs": [c.to_dict() for c in configs],
+        "envvars": {"names": list(task.envvars.names), "p": list(task.envvars.p)},
+        "wall_time_s": timings,
+    }
+    save_results(out, task, resolved, all_curves, force=force)
+    plot_results(out)
+    summary = json.loads((out / "summary.json").read_text())
+    for algo, s in summary.items():
+        parts = [
+            f"{k[8:] or 'combined'} {v['mean']:.4g}±{v['se']:.2g}"
+            for k, v in s.items()
+            if k.startswith("penalty")
+        ]
+        qs = [f"{k} {v['mean']:.3f}" for k, v in s.items() if k.startswith("q_")]
+        print(
+            f"{algo:>6}: final penalty "
+            + ", ".join(parts)
+            + "; "
+            + ", ".join(qs)
+            + f"  ({timings[algo]:.0f}s)"
+        )
+    print(f"results in {out}/ (figure: {out / 'figure.png'})")
+    return summary
+
+
+def _cmd_run(args: argparse.Namespace) -> None:
+    task = _task_from_args(args.task, args.p)
+    configs = _configs(task, args)
+    out = Path(args.out) if args.out else Path("results") / task.name
+    run_experiment(task, configs, args.runs, args.seed, out, args.force)
+
+
+def _cmd_plot(args: argparse.Namespace) -> None:
+    print(plot_results(args.dir, args.out))
+
+
+def _cmd_tasks(args: argparse.Namespace) -> None:
+    for name in tasks():
+        print(f"{name:<26} {make(name).description}")
+
+
+def _cmd_demo(args: argparse.Namespace) -> None:
+    out = Path(args.out) if args.out else _fresh_dir(Path("offer-demo"))
+    task = make(DEMO["task"])
+    base = Config().replace(
+        **task.defaults, episodes=DEMO["episodes"], eval_every=DEMO["eval_every"]
+    )
+    print(f"demo: OFFER vs PG on {task.name}, {DEMO['runs']} runs x {DEMO['episodes']} episodes")
+    run_experiment(task, [base.replace(algo=a) for a in ALGOS], DEMO["runs"], 0, out, force=False)
+
+
+def _fresh_dir(stem: Path) -> Path:
+    """``stem``, or ``stem-2``, ``stem-3``, ... whichever does not exist yet."""
+    path, n = stem, 1
+    while path.exists():
+        n += 1
+        path = stem.with_name(f"{stem.name}-{n}")
+    return path
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of ``offer``."""
+    parser = _Parser(prog="offer", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+    run = sub.add_parser("run", help="train algorithms on a task and write a results directory")
+    run.add_argument("task", help="task name (see `offer tasks`)")
+    run.add_argument("--algo", default="offer,pg", help="comma-separated: offer, pg")
+    run.add_argument("--runs", type=int, default=48, help="independent runs per algorithm")
+    run.add_argument("--episodes", type=int, default=None, help="training episodes per run")
+    run.add_argument("--seed", type=int, default=0)
+    run.add_argument("--out", default=None, help="results directory (default results/<task>)")
+    run.add_argument("--force", action="store_true", help="overwrite existing results")
+    run.add_argument("--eval-every", type=int, default=None, help="episodes between evaluations")
+    run.add_argument(
+        "--eval-episodes", type=int, default=None, help="evaluation episodes per stratum of z"
+    )
+    run.add_argument(
+        "--p",
+        action="append",
+        default=[],
+        metavar="VAR=PROB",
+        help="override a true probability, e.g. --p rare=0.02",
+    )
+    run.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="FIELD=VALUE",
+        help="override a config field, e.g. --set alpha=0.05",
+    )
+    run.set_defaults(func=_cmd_run)
+    plot = sub.add_parser("plot", help="plot a results directory (writes figure.png)")
+    plot.add_argument("dir")
+    plot.add_argument("--out", default=None, help="figure path (default <dir>/figure.png)")
+    plot.set_defaults(func=_cmd_plot)
+    sub.add_parser("tasks", help="list the tasks").set_defaults(func=_cmd_tasks)
+    demo = sub.add_parser("demo", help="a small OFFER-vs-PG experiment with a figure")
+    demo.add_argument("--out", default=None, help="results directory (default a fresh offer-demo)")
+    demo.set_defaults(func=_cmd_demo)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point; returns the exit status (2 for bad input)."""
+    try:
+        args = build_parser().parse_args(argv)
+        args.func(args)
+    except (UsageError, ConfigError, ResultsExistError, FileNotFoundError) as err:
+        print(f"offer: error: {err}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

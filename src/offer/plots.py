@@ -1,0 +1,91 @@
+"""Figure 1-style plots of a results directory: penalty on the original MDP and learned q."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from offer.results import load_results  # noqa: E402
+
+COLOURS = {"offer": "tab:blue", "pg": "black"}
+LABELS = {"offer": "OFFER", "pg": "PG baseline"}
+STYLES = ("--", ":", "-.", (0, (1, 3)), (0, (5, 2, 1, 2)))
+
+
+def _mean_se(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Mean and standard error over runs (axis 0)."""
+    runs = values.shape[0]
+    se = values.std(axis=0, ddof=1) / np.sqrt(runs) if runs > 1 else np.zeros(values.shape[1])
+    return values.mean(axis=0), se
+
+
+def _by_run(curves: dict[str, np.ndarray], algo: str, column: str) -> np.ndarray:
+    """Column of one algorithm reshaped to (runs, points)."""
+    sel = curves["algo"] == algo
+    runs = np.unique(curves["run"][sel]).size
+    return curves[column][sel].reshape(runs, -1)
+
+
+def plot_results(out: str | Path, figure: str | Path | None = None) -> Path:
+    """Write the figure of a results directory (default ``<out>/figure.png``); return its path."""
+    out = Path(out)
+    res = load_results(out)
+    curves, task = res["curves"], res["config"]["task"]
+    algos = list(dict.fromkeys(curves["algo"]))
+    strata = [c[len("penalty_") :] for c in curves if c.startswith("penalty_")]
+    qs = [c for c in curves if c.startswith("q_")]
+    fig, (ax_j, ax_q) = plt.subplots(1, 2, figsize=(12, 4.5), width_ratios=(2, 1))
+    for algo in algos:
+        colour, label = COLOURS.get(algo), LABELS.get(algo, algo)
+        steps = _by_run(curves, algo, "env_steps").mean(axis=0)
+        columns = [("penalty", "-", "combined")] + [
+            (f"penalty_{s}", STYLES[i % len(STYLES)], s) for i, s in enumerate(strata)
+        ]
+        for column, style, what in columns:
+            mean, se = _mean_se(_by_run(curves, algo, column))
+            ax_j.plot(
+                steps,
+                mean,
+                linestyle=style,
+                color=colour,
+                label=f"{label}: {what}",
+                linewidth=2 if what == "combined" else 1.2,
+            )
+            ax_j.fill_between(
+                steps, np.maximum(mean - se, 1e-9), mean + se, color=colour, alpha=0.15, linewidth=0
+            )
+        for i, column in enumerate(qs):
+            mean, se = _mean_se(_by_run(curves, algo, column))
+            ax_q.plot(
+                steps,
+                mean,
+                linestyle=(("-",) + STYLES)[i % 6],
+                color=colour,
+                label=f"{label}: P({column[2:]})",
+            )
+            ax_q.fill_between(steps, mean - se, mean + se, color=colour, alpha=0.15, linewidth=0)
+    runs = np.unique(curves["run"]).size
+    ax_j.set(
+        yscale="log",
+        xlabel="environment steps (per run)",
+        ylabel="average per-episode penalty, original MDP",
+        title=f"{task}: mean ± 1 s.e. over {runs} runs (lower is better)",
+    )
+    ax_j.legend(fontsize=7, ncol=2)
+    ax_q.set(
+        xlabel="environment steps (per run)",
+        ylabel="proposal probability",
+        ylim=(0, 1),
+        title="learned proposal f_psi",
+    )
+    ax_q.legend(fontsize=7)
+    fig.tight_layout()
+    path = Path(figure) if figure is not None else out / "figure.png"
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path

@@ -1,0 +1,116 @@
+"""The command line: errors name the problem and exit 2; results are never overwritten."""
+
+import json
+import os
+
+import pytest
+
+from offer import load_results
+from offer.cli import main
+
+FAST = ["--runs", "2", "--episodes", "20", "--eval-every", "10", "--eval-episodes", "2"]
+
+
+@pytest.mark.parametrize(
+    "argv,message",
+    [
+        (["run", "no-such-task"], "unknown task 'no-such-task'"),
+        (["run", "mountain-car-aliased", "--algo", "offer,sarsa"], "unknown algo 'sarsa'"),
+        (["run", "mountain-car-aliased", "--runs", "0"], "--runs must be >= 1"),
+        (["run", "mountain-car-aliased", "--runs", "-3"], "--runs must be >= 1"),
+        (["run", "mountain-car-aliased", "--episodes", "0"], "episodes must be >= 1"),
+        (["run", "mountain-car-aliased", "--p", "rare=1.5"], "outside [0, 1]"),
+        (["run", "mountain-car-aliased", "--p", "rare=-0.1"], "outside [0, 1]"),
+        (["run", "mountain-car-aliased", "--set", "proposal_init=1.2"], "proposal_init"),
+        (["run", "mountain-car-aliased", "--set", "q_min=2"], "q_min"),
+        (["run", "mountain-car-aliased", "--set", "alpha=fast"], "alpha must be float"),
+        (["run", "mountain-car-aliased", "--runs", "many"], "invalid int value"),
+        (["plot", "/nonexistent/results"], "not a results directory"),
+        ([], "required"),
+    ],
+)
+def test_bad_arguments_exit_2_with_one_line(argv, message, capsys, tmp_path):
+    assert main(argv + (["--out", str(tmp_path / "x")] if argv[:1] == ["run"] else [])) == 2
+    err = capsys.readouterr().err
+    assert message in err
+    assert len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "x").exists()
+
+
+def test_run_writes_results_and_refuses_to_overwrite(tmp_path, capsys):
+    out = tmp_path / "res"
+    assert main(["run", "mountain-car-unaliased", *FAST, "--out", str(out), "--seed", "4"]) == 0
+    for name in ("config.json", "curves.csv", "summary.json", "figure.png"):
+        assert (out / name).stat().st_size > 0
+    res = load_results(out)
+    curves = res["curves"]
+    assert set(curves["algo"]) == {"offer", "pg"}
+    assert len(curves["algo"]) == 2 * 2 * 3  # algos x runs x evaluation points
+    assert {"penalty", "penalty_normal", "penalty_rare", "q_rare", "env_steps"} <= set(curves)
+    assert res["config"]["seed"] == 4 and res["config"]["runs"] == 2
+    assert res["config"]["versions"]["jax"]
+    summary = res["summary"]
+    assert set(summary) == {"offer", "pg"}
+    final_pg = curves["penalty"][(curves["algo"] == "pg") & (curves["episode"] == 20)]
+    assert summary["pg"]["penalty"]["mean"] == pytest.approx(final_pg.mean())
+
+    before = {f: os.stat(out / f).st_mtime_ns for f in ("config.json", "curves.csv")}
+    assert main(["run", "mountain-car-unaliased", *FAST, "--out", str(out)]) == 2
+    assert "already holds results" in capsys.readouterr().err
+    assert before == {f: os.stat(out / f).st_mtime_ns for f in before}
+
+    assert (
+        main(
+            [
+                "run",
+                "mountain-car-unaliased",
+                *FAST,
+                "--algo",
+                "pg",
+                "--out",
+                str(out),
+                "--force",
+                "--seed",
+                "5",
+            ]
+        )
+        == 0
+    )
+    res = load_results(out)
+    assert set(res["curves"]["algo"]) == {"pg"} and res["config"]["seed"] == 5
+
+    figure = tmp_path / "again.png"
+    assert main(["plot", str(out), "--out", str(figure)]) == 0
+    assert figure.stat().st_size > 0
+
+
+def test_tasks_lists_both_mountain_cars(capsys):
+    assert main(["tasks"]) == 0
+    out = capsys.readouterr().out
+    assert "mountain-car-unaliased" in out and "mountain-car-aliased" in out
+
+
+def test_config_json_is_fully_resolved(tmp_path):
+    out = tmp_path / "r"
+    assert (
+        main(
+            [
+                "run",
+                "mountain-car-aliased",
+                *FAST,
+                "--algo",
+                "offer",
+                "--out",
+                str(out),
+                "--set",
+                "alpha=0.05",
+                "--p",
+                "rare=0.02",
+            ]
+        )
+        == 0
+    )
+    config = json.loads((out / "config.json").read_text())
+    (resolved,) = config["configs"]
+    assert resolved["alpha"] == 0.05 and resolved["episodes"] == 20
+    assert config["envvars"]["p"] == [0.02] and config["task"] == "mountain-car-aliased"

@@ -1,0 +1,62 @@
+"""Bernoulli environment variables: log f, its gradient, weights, strata, projection."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from offer.envvars import BernoulliProduct, importance_weight
+
+EV = BernoulliProduct(("a", "b", "c"), (0.01, 0.3, 0.9))
+
+
+def test_grad_log_f_equals_autodiff():
+    rng = np.random.default_rng(0)
+    for _ in range(10):
+        psi = jnp.asarray(rng.normal(size=3) * 2, jnp.float32)
+        z = jnp.asarray(rng.integers(2, size=3), jnp.float32)
+        np.testing.assert_allclose(EV.grad_log_f(psi, z), jax.grad(EV.log_f)(psi, z), atol=1e-6)
+
+
+def test_log_probs_and_importance_weight():
+    z = jnp.array([1.0, 0.0, 1.0])
+    q = np.array([0.5, 0.2, 0.6])
+    psi = EV.psi_from_probs(tuple(q))
+    np.testing.assert_allclose(np.exp(EV.log_p(z)), 0.01 * 0.7 * 0.9, rtol=1e-5)
+    np.testing.assert_allclose(np.exp(EV.log_f(psi, z)), 0.5 * 0.8 * 0.6, rtol=1e-5)
+    w = importance_weight(EV.log_p(z), EV.log_f(psi, z))
+    np.testing.assert_allclose(w, (0.01 * 0.7 * 0.9) / (0.5 * 0.8 * 0.6), rtol=1e-5)
+    np.testing.assert_allclose(EV.probs(EV.psi_true()), EV.p, rtol=1e-5)
+
+
+def test_strata_enumerate_every_z_with_p_summing_to_one():
+    strata = EV.strata()
+    assert strata.shape == (8, 3)
+    assert len({tuple(r) for r in strata}) == 8
+    for s, z in enumerate(strata):
+        assert int(EV.stratum_index(jnp.asarray(z))) == s
+    np.testing.assert_allclose(EV.stratum_p().sum(), 1.0, rtol=1e-12)
+    np.testing.assert_allclose(EV.stratum_p()[0b101], 0.01 * 0.7 * 0.9)
+    assert EV.stratum_names()[0b101] == "a+c" and EV.stratum_names()[0] == "none"
+
+
+def test_sample_frequencies(key):
+    psi = EV.psi_from_probs((0.2, 0.5, 0.95))
+    z = jax.vmap(EV.sample_f, (0, None))(jax.random.split(key, 20000), psi)
+    q = np.array([0.2, 0.5, 0.95])
+    se = np.sqrt(q * (1 - q) / 20000)
+    assert np.all(np.abs(np.asarray(z).mean(0) - q) < 4 * se)
+
+
+def test_project_confines_probabilities():
+    q = EV.probs(EV.project(jnp.array([-50.0, 0.3, 50.0]), 0.01))
+    np.testing.assert_allclose(q, [0.01, float(jax.nn.sigmoid(0.3)), 0.99], rtol=1e-4)
+
+
+def test_bad_probabilities_are_refused():
+    with pytest.raises(ValueError, match="outside \\[0, 1\\]"):
+        BernoulliProduct(("rare",), (1.5,))
+    with pytest.raises(ValueError, match="outside \\[0, 1\\]"):
+        EV.with_p(b=-0.1)
+    with pytest.raises(ValueError, match="unknown environment variable"):
+        EV.with_p(wind=0.1)

@@ -1,0 +1,68 @@
+"""Softmax policy derivatives against autodiff; tile coding against the slow reference."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from offer import reference
+from offer.policies import LinearSoftmax, scatter
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_grad_and_hessian_diagonal_equal_autodiff(seed):
+    dim, n_actions, k = 12, 3, 4
+    policy = LinearSoftmax(dim, n_actions)
+    rng = np.random.default_rng(seed)
+    theta = jnp.asarray(rng.normal(size=(dim, n_actions)), jnp.float32)
+    idx = jnp.asarray(rng.choice(dim, size=k, replace=False), jnp.int32)
+    val = jnp.asarray(rng.uniform(0.2, 2.0, size=k), jnp.float32)
+    a = jnp.int32(rng.integers(n_actions))
+
+    def log_pi(th):
+        return policy.log_prob(th, idx, val, a)
+
+    pi = policy.probs(theta, idx, val)
+    grad = scatter(dim, idx, policy.grad_log_prob_rows(pi, val, a))
+    hess = scatter(dim, idx, policy.hess_diag_rows(pi, val))
+    np.testing.assert_allclose(grad, jax.grad(log_pi)(theta), atol=1e-6)
+    full = jax.hessian(log_pi)(theta).reshape(dim * n_actions, dim * n_actions)
+    np.testing.assert_allclose(hess.reshape(-1), jnp.diag(full), atol=1e-6)
+    assert float(jnp.max(hess)) <= 0.0  # log-concavity, which the Newton step relies on
+
+
+def test_sample_follows_probabilities(key):
+    policy = LinearSoftmax(4, 3)
+    theta = jnp.array([[0.0, 1.0, -1.0]] * 4)
+    idx, val = jnp.array([0, 2]), jnp.array([1.0, 0.5])
+    keys = jax.random.split(key, 20000)
+    actions, pi = jax.vmap(policy.sample, (0, None, None, None))(keys, theta, idx, val)
+    freq = np.bincount(np.asarray(actions), minlength=3) / actions.size
+    se = np.sqrt(pi[0] * (1 - pi[0]) / actions.size)
+    assert np.all(np.abs(freq - pi[0]) < 4 * se)
+
+
+@pytest.mark.parametrize("task_name", ["mountain-car-unaliased", "mountain-car-aliased"])
+def test_tile_coding_equals_reference_and_is_one_hot_per_tiling(task_name):
+    import offer
+
+    task = offer.make(task_name)
+    tc = task.features
+    rng = np.random.default_rng(0)
+    code = jax.jit(tc)
+    seen = set()
+    for _ in range(300):
+        obs = [rng.uniform(-1.3, 0.7), rng.uniform(-0.08, 0.08)]
+        if tc.copies > 1:
+            obs.append(float(rng.integers(2)))
+        idx, val = code(jnp.asarray(obs, jnp.float32))
+        idx = np.asarray(idx)
+        assert list(idx) == reference.tile_indices(task, np.asarray(obs, np.float32))
+        assert np.all(np.asarray(val) == 1.0)
+        # one tile per tiling, inside the tiling's (and the copy's) block
+        copy = int(obs[2]) if tc.copies > 1 else 0
+        blocks = (idx - copy * tc.tilings * tc.cells_per_tiling) // tc.cells_per_tiling
+        assert list(blocks) == list(range(tc.tilings))
+        seen.update(idx.tolist())
+    assert max(seen) < tc.dim
+    assert len(seen) > 0.5 * tc.dim  # random inputs reach most tiles

@@ -1,0 +1,87 @@
+"""Importance weighting keeps the policy gradient unbiased (DESIGN.md s.5).
+
+For a fixed policy and a proposal far from p, the mean of w g under f must equal the exact mean
+under p, sum_z p(z) E[g | z], computed by enumerating the binary z.
+"""
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from offer.critics import critic_reinforce
+from offer.envs import MountainCar, MountainCarParams
+from offer.envvars import importance_weight
+from offer.primary import gradient_and_hessian
+from offer.rollout import rollout
+
+N = 6000
+
+
+def _gradient(task, theta, baseline, key, z):
+    traj = rollout(key, task, theta, z)
+    u, q = critic_reinforce(traj, baseline[task.envvars.stratum_index(z)], 1.0)
+    return gradient_and_hessian(task.policy, traj, u, q, 1.0)[0].reshape(-1)
+
+
+def _returns_to_go(task, theta, key, z):
+    traj = rollout(key, task, theta, z)
+    return critic_reinforce(traj, jnp.zeros(traj.mask.shape), 1.0)[1]
+
+
+def test_weighted_gradient_is_unbiased(aliased):
+    task = dataclasses.replace(aliased, env=MountainCar(MountainCarParams(max_steps=60)))
+    task = task.with_p(rare=0.05)
+    ev = task.envvars
+    rng = np.random.default_rng(0)
+    theta = jnp.asarray(rng.normal(scale=0.5, size=(task.policy.dim, 3)), jnp.float32)
+    strata = ev.strata()
+    # a baseline per stratum (independent pilot episodes) keeps the estimates' noise down
+    baseline = jnp.stack(
+        [
+            jax.vmap(lambda k, z=z: _returns_to_go(task, theta, k, jnp.asarray(z)))(
+                jax.random.split(jax.random.PRNGKey(30 + s), 500)
+            ).mean(0)
+            for s, z in enumerate(strata)
+        ]
+    )
+    grad = jax.jit(jax.vmap(lambda k, z: _gradient(task, theta, baseline, k, z)))
+
+    # exact combination over the strata, each estimated with z fixed
+    per_stratum = [
+        grad(jax.random.split(jax.random.PRNGKey(10 + s), N), jnp.tile(jnp.asarray(z), (N, 1)))
+        for s, z in enumerate(strata)
+    ]
+    p_z = ev.stratum_p()
+    exact = sum(p * np.asarray(g).mean(0) for p, g in zip(p_z, per_stratum, strict=True))
+    exact_var = sum(p**2 * np.asarray(g).var(0) / N for p, g in zip(p_z, per_stratum, strict=True))
+
+    # sampling z from a proposal far from p, with and without the weights
+    psi = ev.psi_from_probs(0.5)
+    keys = jax.random.split(jax.random.PRNGKey(1), 2 * N)
+    z = jax.vmap(ev.sample_f, (0, None))(jax.random.split(jax.random.PRNGKey(2), 2 * N), psi)
+    g = np.asarray(grad(keys, z))
+    w = np.asarray(jax.vmap(lambda z: importance_weight(ev.log_p(z), ev.log_f(psi, z)))(z))
+
+    # directions to compare along: each stratum's mean gradient from an independent pilot
+    # sample (where the signal is), and random ones
+    pilot = [
+        np.asarray(
+            grad(
+                jax.random.split(jax.random.PRNGKey(20 + s), N // 4),
+                jnp.tile(jnp.asarray(z), (N // 4, 1)),
+            )
+        ).mean(0)
+        for s, z in enumerate(strata)
+    ]
+    directions = np.concatenate([np.stack(pilot), rng.normal(size=(6, g.shape[1]))])
+    directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+    for estimate, must_agree in ((w[:, None] * g, True), (g, False)):
+        proj = estimate @ directions.T
+        se = np.sqrt(proj.var(0) / proj.shape[0] + directions**2 @ exact_var)
+        z_scores = np.abs(proj.mean(0) - directions @ exact) / se
+        if must_agree:
+            assert np.all(z_scores < 4), z_scores
+        else:  # the test has power: without the weights the mean is badly off
+            assert np.max(z_scores) > 10, z_scores
