@@ -16,13 +16,19 @@ class ConfigError(ValueError):
 
 @dataclass(frozen=True)
 class Config:
-    """Everything a run of Alg. 3 needs besides the task; see README for each field."""
+    """Everything a run of Alg. 3 needs besides the task; see README for each field.
+
+    Defaults were chosen on mountain car (8 runs x 10,000 episodes, seed 1, both tasks): a
+    constant alpha of 0.05 beat 0.03, 0.1, 0.15, 0.3, 1.0 and a Robbins-Monro decay from 0.1 on
+    OFFER's combined penalty and PG's normal-event penalty. The proposal starts at 0.5, not p
+    (see DESIGN.md s.2 and tests/test_secondary.py).
+    """
 
     algo: str = "offer"
     episodes: int = 10_000
     batch_size: int = 1
     gamma: float = 1.0
-    alpha: float = 0.1
+    alpha: float = 0.05
     alpha_schedule: str = "constant"
     alpha_tau: float = 1000.0
     alpha_power: float = 0.6
