@@ -1,0 +1,190 @@
+"""Training-throughput benchmark of OFFER against a NumPy implementation and raw Gymnasium.
+
+Counting: ``env_steps`` are the steps the learner used, i.e. steps taken before each training
+episode ended (padding of a fixed-length loop and evaluation episodes are not counted). Compile
+time is measured separately (ahead-of-time ``lower().compile()``) and excluded from rates.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import resource
+import time
+from pathlib import Path
+from typing import Any
+
+import jax
+import numpy as np
+
+from offer import reference
+from offer.config import Config
+from offer.tasks import Task, make
+from offer.train import make_train, run_keys
+
+RUNS = (1, 8, 48, 256)
+TASK = "mountain-car-unaliased"
+
+
+def peak_rss_mib() -> float:
+    """Peak resident memory of this process so far, in MiB."""
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def machine() -> dict[str, Any]:
+    """CPU model, core count, JAX version, backend and device."""
+    model = platform.processor() or "unknown"
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                model = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {
+        "cpu": model,
+        "cores": os.cpu_count(),
+        "jax": jax.__version__,
+        "backend": jax.default_backend(),
+        "device": str(jax.devices()[0].device_kind),
+    }
+
+
+def bench_offer(task: Task, config: Config, runs: int) -> dict[str, Any]:
+    """Time ``config.episodes`` episodes of full OFFER training for ``runs`` vmapped runs."""
+    trainer = make_train(task, config)
+    state = jax.jit(jax.vmap(trainer.init))(run_keys(0, runs))
+    start = time.perf_counter()
+    chunk = jax.jit(jax.vmap(trainer.chunk)).lower(state).compile()
+    evaluate = jax.jit(jax.vmap(trainer.evaluate)).lower(state).compile()
+    compile_s = time.perf_counter() - start
+    jax.block_until_ready(evaluate(state))
+    start = time.perf_counter()
+    jax.block_until_ready(evaluate(state))
+    eval_s = time.perf_counter() - start
+    steps_before = int(np.sum(state.env_steps))
+    chunks = config.episodes // config.eval_every
+    start = time.perf_counter()
+    for _ in range(chunks):
+        state, _ = chunk(state)
+    jax.block_until_ready(state)
+    train_s = time.perf_counter() - start
+    used = int(np.sum(state.env_steps)) - steps_before
+    return {
+        "runs": runs,
+        "episodes_per_run": config.episodes,
+        "env_steps": used,
+        "env_steps_per_s": used / train_s,
+        "train_s": train_s,
+        "s_per_1000_episodes_per_run": train_s / config.episodes * 1000,
+        "compile_s": compile_s,
+        "eval_share": min(1.0, eval_s * chunks / train_s),
+        "peak_rss_mib": peak_rss_mib(),
+    }
+
+
+def bench_numpy(task: Task, config: Config, seconds: float) -> dict[str, Any]:
+    """Full OFFER training with the NumPy reference, one episode at a time, for ~``seconds``."""
+    rng = np.random.default_rng(0)
+    state = reference.init_state(task, config)
+    steps, episodes = 0, 0
+    start = time.perf_counter()
+    while time.perf_counter() - start < seconds:
+        q = 1 / (1 + np.exp(-state.psi))
+        z = (rng.random(q.shape) < q).astype(np.float32)
+        traj = reference.rollout(rng, task, state.theta, z)
+        state = reference.learn(state, task, config, [traj])
+        steps += len(traj.actions)
+        episodes += 1
+    elapsed = time.perf_counter() - start
+    return {"env_steps_per_s": steps / elapsed, "episodes": episodes, "env_steps": steps}
+
+
+def bench_gymnasium(steps: int) -> dict[str, Any]:
+    """Gymnasium's MountainCar-v0 stepped with random actions and no learning."""
+    try:
+        import gymnasium
+    except ImportError:
+        return {"env_steps_per_s": None, "note": "gymnasium not installed"}
+    env = gymnasium.make("MountainCar-v0")
+    env.reset(seed=0)
+    actions = np.random.default_rng(0).integers(3, size=steps)
+    start = time.perf_counter()
+    for a in actions:
+        _, _, terminated, truncated, _ = env.step(int(a))
+        if terminated or truncated:
+            env.reset()
+    elapsed = time.perf_counter() - start
+    return {"env_steps_per_s": steps / elapsed, "env_steps": steps}
+
+
+def run_benchmark(
+    runs: tuple[int, ...] = RUNS,
+    episodes: int = 250,
+    numpy_seconds: float = 20.0,
+    gym_steps: int = 200_000,
+    log=print,
+) -> dict[str, Any]:
+    """The whole benchmark: OFFER at each runs value, then both peers; returns the table."""
+    task = make(TASK)
+    config = Config(episodes=episodes, eval_every=min(episodes, Config().eval_every))
+    rows = []
+    for r in runs:
+        rows.append(bench_offer(task, config, r))
+        log(f"  runs {r:>4}: {rows[-1]['env_steps_per_s']:.3g} steps/s")
+    numpy_peer = bench_numpy(task, config, numpy_seconds)
+    gym_peer = bench_gymnasium(gym_steps)
+    ref = next((row for row in rows if row["runs"] == 48), rows[-1])
+    ratios = {"vs_numpy": ref["env_steps_per_s"] / numpy_peer["env_steps_per_s"]}
+    if gym_peer["env_steps_per_s"]:
+        ratios["vs_gymnasium"] = ref["env_steps_per_s"] / gym_peer["env_steps_per_s"]
+    return {
+        "task": TASK,
+        "algo": "offer",
+        "machine": machine(),
+        "offer": rows,
+        "numpy": numpy_peer,
+        "gymnasium": gym_peer,
+        "ratios_at_runs": ref["runs"],
+        "ratios": ratios,
+        "eval_share": ref["eval_share"],
+        "eval_every": config.eval_every,
+    }
+
+
+def format_table(result: dict[str, Any]) -> str:
+    """The benchmark as a Markdown table."""
+    m = result["machine"]
+    lines = [
+        f"OFFER training on {result['task']} ({m['cpu']}, {m['cores']} cores, "
+        f"JAX {m['jax']} {m['backend']})",
+        "",
+        "| runs | used env steps/s | s per 1,000 episodes per run | compile s | "
+        "eval share | peak RSS MiB |",
+        "|---:|---:|---:|---:|---:|---:|",
+    ]
+    for row in result["offer"]:
+        lines.append(
+            f"| {row['runs']} | {row['env_steps_per_s']:,.0f} | "
+            f"{row['s_per_1000_episodes_per_run']:.2f} | {row['compile_s']:.1f} | "
+            f"{row['eval_share']:.1%} | {row['peak_rss_mib']:,.0f} |"
+        )
+    gym = result["gymnasium"]["env_steps_per_s"]
+    lines += [
+        "",
+        f"NumPy reference (one episode at a time): "
+        f"{result['numpy']['env_steps_per_s']:,.0f} steps/s",
+        "Gymnasium MountainCar-v0, random actions, no learning: "
+        + (f"{gym:,.0f} steps/s" if gym else result["gymnasium"]["note"]),
+        f"ratios at {result['ratios_at_runs']} runs: "
+        + ", ".join(f"{k} {v:,.1f}x" for k, v in result["ratios"].items()),
+        f"evaluation share of training time (every {result['eval_every']} episodes): "
+        f"{result['eval_share']:.1%}",
+    ]
+    return "\n".join(lines)
+
+
+def write_json(result: dict[str, Any], path: str | Path) -> None:
+    """Write the benchmark result as JSON."""
+    Path(path).write_text(json.dumps(result, indent=2))
