@@ -1,9 +1,13 @@
-"""Shared fixtures."""
+"""Shared fixtures; two XLA CPU devices so that splitting runs over devices is exercised."""
 
-import jax
-import pytest
+import os
 
-import offer
+os.environ.setdefault("XLA_FLAGS", "--xla_force_host_platform_device_count=2")
+
+import jax  # noqa: E402
+import pytest  # noqa: E402
+
+import offer  # noqa: E402
 
 
 @pytest.fixture(scope="session")

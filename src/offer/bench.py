@@ -21,7 +21,7 @@ import numpy as np
 from offer import reference
 from offer.config import Config
 from offer.tasks import Task, make
-from offer.train import make_train, run_keys
+from offer.train import make_train, parallel_over_runs, run_keys
 
 RUNS = (1, 8, 48, 256)
 TASK = "mountain-car-unaliased"
@@ -55,13 +55,17 @@ def bench_offer(task: Task, config: Config, runs: int) -> dict[str, Any]:
     """Time ``config.episodes`` episodes of full OFFER training for ``runs`` vmapped runs."""
     trainer = make_train(task, config)
     state = jax.jit(jax.vmap(trainer.init))(run_keys(0, runs))
+    evaluate, state = parallel_over_runs(trainer.evaluate, state, None)
+    chunk, _ = parallel_over_runs(trainer.chunk, state, None)
     start = time.perf_counter()
-    chunk = jax.jit(jax.vmap(trainer.chunk)).lower(state).compile()
-    evaluate = jax.jit(jax.vmap(trainer.evaluate)).lower(state).compile()
+    chunk = chunk.lower(state).compile()
+    evaluate = evaluate.lower(state).compile()
     compile_s = time.perf_counter() - start
-    jax.block_until_ready(evaluate(state))
+    state, _ = evaluate(state)
+    jax.block_until_ready(state)
     start = time.perf_counter()
-    jax.block_until_ready(evaluate(state))
+    state, _ = evaluate(state)
+    jax.block_until_ready(state)
     eval_s = time.perf_counter() - start
     steps_before = int(np.sum(state.env_steps))
     chunks = config.episodes // config.eval_every

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -244,8 +245,19 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def use_all_cores() -> None:
+    """On a CPU, expose one XLA device per core so that runs are split over the cores.
+
+    Must run before JAX creates its CPU backend; an ``XLA_FLAGS`` the user set is left alone.
+    """
+    if "XLA_FLAGS" not in os.environ:
+        cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+        os.environ["XLA_FLAGS"] = f"--xla_force_host_platform_device_count={cores or 1}"
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the exit status (2 for bad input)."""
+    use_all_cores()
     try:
         args = build_parser().parse_args(argv)
         args.func(args)

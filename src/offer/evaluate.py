@@ -10,20 +10,30 @@ from __future__ import annotations
 import jax
 import jax.numpy as jnp
 
-from offer.rollout import rollout
+from offer.rollout import rollout_batch
 from offer.tasks import Task
 
 
-def evaluate_strata(key: jax.Array, task: Task, theta: jax.Array, episodes: int) -> jax.Array:
-    """Mean total penalty per stratum of z, shape (n_strata,)."""
+def evaluate_strata(keys: jax.Array, task: Task, theta: jax.Array, episodes: int) -> jax.Array:
+    """Mean total penalty per stratum of z for a batch of R runs: shape (R, n_strata).
+
+    ``keys`` is (R,) and ``theta`` (R, ...); all R x n_strata x episodes episodes run as one
+    batch.
+    """
     strata = jnp.asarray(task.envvars.strata())
-    keys = jax.random.split(key, (strata.shape[0], episodes))
-
-    def total_penalty(k: jax.Array, z: jax.Array) -> jax.Array:
-        return jnp.sum(rollout(k, task, theta, z).penalty)
-
-    per_episode = jax.vmap(jax.vmap(total_penalty, (0, None)), (0, 0))(keys, strata)
-    return jnp.mean(per_episode, axis=1)
+    runs, n_strata = keys.shape[0], strata.shape[0]
+    shape = (runs, n_strata, episodes)
+    episode_keys = jax.vmap(lambda k: jax.random.split(k, n_strata * episodes))(keys)
+    z = jnp.broadcast_to(strata[None, :, None, :], (*shape, strata.shape[1]))
+    owner = jnp.broadcast_to(jnp.arange(runs)[:, None, None], shape)
+    trajs = rollout_batch(
+        episode_keys.reshape(-1, *keys.shape[1:]),
+        task,
+        theta,
+        z.reshape(-1, strata.shape[1]),
+        owner.reshape(-1),
+    )
+    return jnp.sum(trajs.penalty, axis=1).reshape(shape).mean(axis=2)
 
 
 def combine_strata(task: Task, penalty_strata: jax.Array) -> jax.Array:

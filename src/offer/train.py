@@ -1,9 +1,12 @@
 """OFFER, Alg. 3: sample z ~ f_psi and a trajectory, then the primary and secondary steps.
 
-``make_train(task, config)`` returns pure functions of one run (PureJaxRL-style): ``init(key)``,
-``chunk(state)`` (``eval_every`` iterations of Alg. 3 followed by an evaluation) and
-``evaluate(state)``. ``train`` jits them vmapped over runs and calls ``chunk`` once per
-evaluation point, which is where the progress bar advances. ``algo="pg"`` is the same primary
+``make_train(task, config)`` returns pure functions (PureJaxRL-style): per run, ``init(key)`` and
+``learn(state, trajectories)``; over a batch of runs (a leading axis on every leaf of the
+state), ``chunk(states)`` (``eval_every`` iterations of Alg. 3 followed by an evaluation) and
+``evaluate(states)``. The batch is explicit in ``chunk`` so that all runs' episodes are stepped
+together and stop as soon as all have ended (see ``rollout.py``); everything per run is
+vmapped. ``train`` jits them and calls ``chunk`` once per evaluation point, which is where the
+progress bar advances. ``algo="pg"`` is the same primary
 optimisation with f = p fixed (so w = 1) and no secondary optimisation.
 """
 
@@ -17,6 +20,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import optax
+from jax.sharding import Mesh, NamedSharding
+from jax.sharding import PartitionSpec as P
 
 from offer.config import Config
 from offer.critics import Baseline, critic_reinforce, init_baseline, update_baseline
@@ -29,7 +34,7 @@ from offer.primary import (
     init_primary,
     step_size,
 )
-from offer.rollout import Trajectory, rollout
+from offer.rollout import Trajectory, rollout_batch
 from offer.secondary import secondary_optimisation, trace_cov_grad
 from offer.tasks import Task
 
@@ -60,10 +65,10 @@ class EvalPoint(NamedTuple):
 class Trainer:
     """The pure per-run functions of ``make_train``."""
 
-    init: Callable[[jax.Array], RunState]
-    learn: Callable[[RunState, Trajectory], RunState]
-    chunk: Callable[[RunState], tuple[RunState, EvalPoint]]
-    evaluate: Callable[[RunState], tuple[RunState, EvalPoint]]
+    init: Callable[[jax.Array], RunState]  # one run
+    learn: Callable[[RunState, Trajectory], RunState]  # one run, a batch of m trajectories
+    chunk: Callable[[RunState], tuple[RunState, EvalPoint]]  # a batch of runs
+    evaluate: Callable[[RunState], tuple[RunState, EvalPoint]]  # a batch of runs
 
 
 def make_train(task: Task, config: Config) -> Trainer:
@@ -130,27 +135,35 @@ def make_train(task: Task, config: Config) -> Trainer:
             env_steps=state.env_steps + jnp.sum(trajs.mask).astype(jnp.int32),
         )
 
-    def iteration(state: RunState, _: None) -> tuple[RunState, None]:
-        """One pass of Alg. 3's loop: z ~ f_psi, tau ~ pi_theta, then learn."""
-        key, key_z, key_tau = jax.random.split(state.key, 3)
-        m = config.batch_size
-        z = jax.vmap(envvars.sample_f, (0, None))(jax.random.split(key_z, m), state.psi)
-        trajs = jax.vmap(rollout, (0, None, None, 0))(
-            jax.random.split(key_tau, m), task, state.theta, z
+    def iteration(states: RunState, _: None) -> tuple[RunState, None]:
+        """One pass of Alg. 3's loop for every run: z ~ f_psi, tau ~ pi_theta, then learn."""
+        runs, m = states.key.shape[0], config.batch_size
+        keys = jax.vmap(lambda k: jax.random.split(k, 3))(states.key)
+        z = jax.vmap(
+            lambda k, psi: jax.vmap(envvars.sample_f, (0, None))(jax.random.split(k, m), psi)
+        )(keys[:, 1], states.psi)
+        tau_keys = jax.vmap(lambda k: jax.random.split(k, m))(keys[:, 2])
+        owner = jnp.repeat(jnp.arange(runs), m)
+        trajs = rollout_batch(
+            tau_keys.reshape(runs * m, -1), task, states.theta, z.reshape(runs * m, -1), owner
         )
-        return learn(state._replace(key=key), trajs), None
+        trajs = jax.tree.map(lambda x: x.reshape(runs, m, *x.shape[1:]), trajs)
+        return jax.vmap(learn)(states._replace(key=keys[:, 0]), trajs), None
 
-    def evaluate(state: RunState) -> tuple[RunState, EvalPoint]:
-        eval_key, key = jax.random.split(state.eval_key)
-        strata = evaluate_strata(key, task, state.theta, config.eval_episodes)
+    def evaluate(states: RunState) -> tuple[RunState, EvalPoint]:
+        keys = jax.vmap(jax.random.split)(states.eval_key)
+        strata = evaluate_strata(keys[:, 1], task, states.theta, config.eval_episodes)
         point = EvalPoint(
-            state.env_steps, combine_strata(task, strata), strata, envvars.probs(state.psi)
+            states.env_steps,
+            combine_strata(task, strata),
+            strata,
+            jax.vmap(envvars.probs)(states.psi),
         )
-        return state._replace(eval_key=eval_key), point
+        return states._replace(eval_key=keys[:, 0]), point
 
-    def chunk(state: RunState) -> tuple[RunState, EvalPoint]:
-        state, _ = jax.lax.scan(iteration, state, None, length=config.eval_every)
-        return evaluate(state)
+    def chunk(states: RunState) -> tuple[RunState, EvalPoint]:
+        states, _ = jax.lax.scan(iteration, states, None, length=config.eval_every)
+        return evaluate(states)
 
     return Trainer(init, learn, chunk, evaluate)
 
@@ -167,6 +180,28 @@ class Curves:
     q: np.ndarray  # (runs, points, n_vars) proposal probabilities
 
 
+def parallel_over_runs(
+    fn: Callable[[RunState], tuple[RunState, EvalPoint]], states: RunState, devices: int | None
+) -> tuple[Callable[[RunState], tuple[RunState, EvalPoint]], RunState]:
+    """jit ``fn`` (over a batch of runs) split across devices along the runs axis.
+
+    Runs are independent, so each device steps its share with no communication. ``devices``
+    defaults to the largest number of local devices that divides the runs; on a CPU, ``offer``'s
+    command line exposes one device per core (see ``cli.use_all_cores``).
+    """
+    runs = states.key.shape[0]
+    available = jax.local_devices()
+    limit = len(available) if devices is None else min(devices, len(available))
+    n = max(d for d in range(1, limit + 1) if runs % d == 0)
+    if n == 1:
+        return jax.jit(fn, donate_argnums=0), states
+    mesh = Mesh(np.array(available[:n]), ("runs",))
+    sharded = jax.shard_map(fn, mesh=mesh, in_specs=P("runs"), out_specs=P("runs"), check_vma=False)
+    return jax.jit(sharded, donate_argnums=0), jax.device_put(
+        states, NamedSharding(mesh, P("runs"))
+    )
+
+
 def run_keys(seed: int, runs: int) -> jax.Array:
     """One PRNG key per run; the same for every algorithm (common random numbers)."""
     return jax.random.split(jax.random.PRNGKey(seed), runs)
@@ -178,19 +213,21 @@ def train(
     runs: int,
     seed: int = 0,
     progress: Callable[[int], None] | None = None,
+    devices: int | None = None,
 ) -> Curves:
     """Train ``runs`` independent runs of Alg. 3 (vmapped) and return their evaluation curves.
 
-    ``progress(episodes)`` is called after each chunk with the episodes done per run.
+    ``progress(episodes)`` is called after each chunk with the episodes done per run; runs are
+    split over at most ``devices`` devices (``parallel_over_runs``), which does not change them.
     """
     config = config.validated()
     if runs < 1:
         raise ValueError(f"runs must be >= 1, got {runs}")
     trainer = make_train(task, config)
-    init = jax.jit(jax.vmap(trainer.init))
-    chunk = jax.jit(jax.vmap(trainer.chunk), donate_argnums=0)
-    evaluate = jax.jit(jax.vmap(trainer.evaluate), donate_argnums=0)
-    state, first = evaluate(init(run_keys(seed, runs)))
+    states = jax.jit(jax.vmap(trainer.init))(run_keys(seed, runs))
+    evaluate, states = parallel_over_runs(trainer.evaluate, states, devices)
+    chunk, _ = parallel_over_runs(trainer.chunk, states, devices)
+    state, first = evaluate(states)
     points = [jax.device_get(first)]
     for c in range(config.episodes // config.eval_every):
         state, point = chunk(state)

@@ -1,0 +1,98 @@
+"""The optimised rollout (early stop, blocks, shared theta) equals a plain fixed-length scan."""
+
+import dataclasses
+import importlib
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import offer
+from offer.rollout import Trajectory, episode_noise, rollout_batch, sample_action
+
+
+def plain_rollout(key, task, theta, z):
+    """The obvious version: one episode, a scan over every step up to the cap."""
+    env, features, policy = task.env, task.features, task.policy
+    key_reset, key_env, uniforms = episode_noise(key, env.max_steps)
+
+    def body(state, t):
+        idx, val = features(env.observation(state))
+        pi = policy.probs(theta, idx, val)
+        action = sample_action(pi, uniforms[t])
+        alive = ~state.done
+        state, penalty, _ = env.step(jax.random.fold_in(key_env, t), state, action)
+        return state, (idx, val, action, pi, penalty, alive.astype(jnp.float32))
+
+    state = env.reset(key_reset, z)
+    _, out = jax.lax.scan(body, state, jnp.arange(env.max_steps))
+    return Trajectory(*out, z)
+
+
+def plain_rollout_batch(keys, task, theta, z, owner=None):
+    owner = jnp.arange(keys.shape[0]) if owner is None else owner
+    return jax.vmap(plain_rollout, (0, None, 0, 0))(keys, task, theta[owner], z)
+
+
+@pytest.mark.parametrize(
+    "task_name,goal",
+    [
+        ("mountain-car-unaliased", 0.5),
+        ("mountain-car-aliased", 0.5),
+        ("mountain-car-aliased", -0.35),
+    ],
+)
+def test_rollout_batch_equals_plain_scan(task_name, goal):
+    task = offer.make(task_name)
+    # a near goal makes every episode end early, at different times, so the loop stops early
+    params = dataclasses.replace(task.env.params, goal_position=goal)
+    task = dataclasses.replace(task, env=dataclasses.replace(task.env, params=params))
+    rng = np.random.default_rng(0)
+    theta = jnp.asarray(rng.normal(scale=0.3, size=(3, task.policy.dim, 3)), jnp.float32)
+    keys = jax.random.split(jax.random.PRNGKey(0), 12)
+    z = jnp.asarray(rng.integers(2, size=(12, 1)), jnp.float32)
+    owner = jnp.asarray(rng.integers(3, size=12))
+    fast = jax.jit(rollout_batch, static_argnums=1)(keys, task, theta, z, owner)
+    slow = jax.jit(plain_rollout_batch, static_argnums=1)(keys, task, theta, z, owner)
+    lengths = np.asarray(slow.mask).sum(axis=1)
+    if goal < 0:
+        assert lengths.max() < task.env.max_steps - 25 and len(set(lengths)) > 3
+    taken = np.asarray(slow.mask) > 0
+    for name, a, b in zip(Trajectory._fields, fast, slow, strict=True):
+        a, b = np.asarray(a), np.asarray(b)
+        if name in ("idx", "val", "action", "pi"):  # after the end: padding of no meaning
+            a, b = a[taken], b[taken]
+        np.testing.assert_allclose(a, b, rtol=1e-6, atol=1e-6, err_msg=name)
+
+
+def test_sample_action_is_categorical(key):
+    pi = jnp.array([0.2, 0.5, 0.3])
+    u = jax.random.uniform(key, (30000,))
+    actions = np.asarray(jax.vmap(sample_action, (None, 0))(pi, u))
+    freq = np.bincount(actions, minlength=3) / actions.size
+    se = np.sqrt(np.asarray(pi) * (1 - np.asarray(pi)) / actions.size)
+    assert np.all(np.abs(freq - np.asarray(pi)) < 4 * se)
+
+
+def test_training_curves_equal_those_of_the_plain_rollout(monkeypatch):
+    """No optimisation changes the algorithm: same seed, same curves."""
+    task = offer.make("mountain-car-unaliased")
+    config = offer.Config(episodes=30, eval_every=10, eval_episodes=3, batch_size=2)
+    fast = offer.train(task, config, runs=4, seed=3)
+    for module in ("offer.train", "offer.evaluate"):
+        monkeypatch.setattr(importlib.import_module(module), "rollout_batch", plain_rollout_batch)
+    slow = offer.train(task, config, runs=4, seed=3)
+    for field in ("env_steps", "penalty", "penalty_strata", "q"):
+        np.testing.assert_allclose(getattr(fast, field), getattr(slow, field), rtol=1e-5)
+
+
+def test_splitting_runs_over_devices_changes_nothing():
+    if len(jax.local_devices()) < 2:
+        pytest.skip("needs two devices (conftest sets XLA_FLAGS for the CPU)")
+    task = offer.make("mountain-car-aliased")
+    config = offer.Config(episodes=20, eval_every=10, eval_episodes=2)
+    one = offer.train(task, config, runs=4, seed=1, devices=1)
+    two = offer.train(task, config, runs=4, seed=1, devices=2)
+    for field in ("env_steps", "penalty", "penalty_strata", "q"):
+        np.testing.assert_allclose(getattr(one, field), getattr(two, field), rtol=1e-6)
