@@ -31,6 +31,11 @@ def _to_reference(traj, j):
             "mountain-car-aliased",
             {"algo": "pg", "alpha_schedule": "robbins-monro", "alpha_tau": 3.0},
         ),
+        ("mountain-car-unaliased", {"algo": "offer", "critic": "ac", "batch_size": 2}),
+        (
+            "mountain-car-aliased",
+            {"algo": "pg", "critic": "ac", "gamma": 0.95, "critic_lambda": 0.5},
+        ),
     ],
 )
 def test_updates_equal_reference(task_name, changes):
@@ -56,6 +61,11 @@ def test_updates_equal_reference(task_name, changes):
             state.primary.h_mean, ref.h_mean, rtol=2e-4, atol=1e-5 * np.abs(ref.h_mean).max()
         )
         np.testing.assert_allclose(state.psi, ref.psi, rtol=1e-4, atol=1e-5)
-        np.testing.assert_allclose(state.baseline.value, ref.baseline, rtol=1e-5, atol=1e-2)
+        if config.critic == "reinforce":
+            np.testing.assert_allclose(state.critic.value, ref.baseline, rtol=1e-5, atol=1e-2)
+        else:
+            np.testing.assert_allclose(
+                state.critic, ref.critic_w, rtol=1e-4, atol=1e-4 * np.abs(ref.critic_w).max()
+            )
         steps += sum(len(_to_reference(trajs, j).actions) for j in range(m))
         assert int(state.env_steps) == steps

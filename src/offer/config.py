@@ -8,6 +8,7 @@ from typing import Any
 
 ALGOS = ("offer", "pg")
 ALPHA_SCHEDULES = ("constant", "robbins-monro")
+CRITICS = ("reinforce", "ac")
 
 
 class ConfigError(ValueError):
@@ -25,6 +26,7 @@ class Config:
     """
 
     algo: str = "offer"
+    critic: str = "reinforce"
     episodes: int = 10_000
     batch_size: int = 1
     gamma: float = 1.0
@@ -34,6 +36,8 @@ class Config:
     alpha_power: float = 0.6
     damping: float = 1e-2
     baseline_lr: float = 0.05
+    critic_lr: float = 0.01
+    critic_lambda: float = 0.9
     proposal_lr: float = 0.05
     proposal_b1: float = 0.9
     proposal_b2: float = 0.999
@@ -54,6 +58,8 @@ class Config:
         """Self, after checking every field; raises ConfigError naming the first bad one."""
         if self.algo not in ALGOS:
             raise ConfigError(f"unknown algo {self.algo!r}; choose from {', '.join(ALGOS)}")
+        if self.critic not in CRITICS:
+            raise ConfigError(f"unknown critic {self.critic!r}; choose from {', '.join(CRITICS)}")
         if self.alpha_schedule not in ALPHA_SCHEDULES:
             raise ConfigError(
                 f"unknown alpha_schedule {self.alpha_schedule!r}; "
@@ -79,6 +85,10 @@ class Config:
             raise ConfigError(f"gamma must be in (0, 1], got {self.gamma}")
         if not 0.0 < self.baseline_lr <= 1.0:
             raise ConfigError(f"baseline_lr must be in (0, 1], got {self.baseline_lr}")
+        if not self.critic_lr > 0:
+            raise ConfigError(f"critic_lr must be > 0, got {self.critic_lr}")
+        if not 0.0 <= self.critic_lambda <= 1.0:
+            raise ConfigError(f"critic_lambda must be in [0, 1], got {self.critic_lambda}")
         for name in ("proposal_b1", "proposal_b2"):
             if not 0.0 <= getattr(self, name) < 1.0:
                 raise ConfigError(f"{name} must be in [0, 1), got {getattr(self, name)}")

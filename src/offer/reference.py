@@ -123,6 +123,7 @@ class ReferenceState:
     adam_t: int
     baseline: np.ndarray
     baseline_count: np.ndarray
+    critic_w: np.ndarray
 
 
 def init_state(task: Task, config: Config) -> ReferenceState:
@@ -149,6 +150,7 @@ def init_state(task: Task, config: Config) -> ReferenceState:
         0,
         np.zeros((task.envvars.n_strata, horizon)),
         np.zeros((task.envvars.n_strata, horizon)),
+        np.zeros(d),
     )
 
 
@@ -177,7 +179,18 @@ def learn(
         for t in reversed(range(n)):
             following = -traj.penalties[t] + gamma * following
             q[t] = following
-        u = [q[t] - state.baseline[stratum, t] for t in range(n)]
+        if config.critic == "reinforce":
+            u = [q[t] - state.baseline[stratum, t] for t in range(n)]
+        else:  # Alg. 2, TD(lambda), V = 0 after the last step
+            u, trace = [], np.zeros(d)
+            for t in range(n):
+                v_now = state.critic_w[traj.tiles[t]].sum()
+                v_next = state.critic_w[traj.tiles[t + 1]].sum() if t + 1 < n else 0.0
+                delta = -traj.penalties[t] + gamma * v_next - v_now
+                trace *= gamma * config.critic_lambda
+                trace[traj.tiles[t]] += 1.0
+                state.critic_w = state.critic_w + config.critic_lr * delta * trace
+                u.append(delta)
         if config.algo == "offer":
             w = _bernoulli_prob(p, traj.z) / _bernoulli_prob(q_prop, traj.z)
         else:
@@ -217,7 +230,7 @@ def learn(
         state.psi = state.psi - config.proposal_lr * m_hat / (np.sqrt(v_hat) + 1e-8)
         bound = math.log(1 - config.q_min) - math.log(config.q_min)
         state.psi = np.clip(state.psi, -bound, bound)
-    for stratum, q in returns:
+    for stratum, q in returns if config.critic == "reinforce" else []:
         for t, value in enumerate(q):
             state.baseline_count[stratum, t] += 1
             rate = max(1.0 / state.baseline_count[stratum, t], config.baseline_lr)

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -24,7 +24,7 @@ from jax.sharding import Mesh, NamedSharding
 from jax.sharding import PartitionSpec as P
 
 from offer.config import Config
-from offer.critics import Baseline, critic_reinforce, init_baseline, update_baseline
+from offer.critics import make_critic
 from offer.envvars import importance_weight
 from offer.evaluate import combine_strata, evaluate_strata
 from offer.primary import (
@@ -48,7 +48,7 @@ class RunState(NamedTuple):
     primary: PrimaryState
     psi: jax.Array
     opt_state: optax.OptState
-    baseline: Baseline
+    critic: Any  # the critic's state: Alg. 1's baseline or Alg. 2's weights
     env_steps: jax.Array
 
 
@@ -76,6 +76,16 @@ def make_train(task: Task, config: Config) -> Trainer:
     envvars, policy = task.envvars, task.policy
     offer = config.algo == "offer"
     optimizer = optax.adam(config.proposal_lr, b1=config.proposal_b1, b2=config.proposal_b2)
+    critic = make_critic(
+        config.critic,
+        envvars.n_strata,
+        task.env.max_steps,
+        policy.dim,
+        config.gamma,
+        config.baseline_lr,
+        config.critic_lambda,
+        config.critic_lr,
+    )
 
     def init(key: jax.Array) -> RunState:
         key, eval_key = jax.random.split(key)
@@ -89,16 +99,14 @@ def make_train(task: Task, config: Config) -> Trainer:
             init_primary(theta),
             psi,
             optimizer.init(psi),
-            init_baseline(envvars.n_strata, task.env.max_steps),
+            critic.init(),
             jnp.zeros((), jnp.int32),
         )
 
     def learn(state: RunState, trajs: Trajectory) -> RunState:
         """Alg. 4 (primary) and Alg. 5 (secondary) on a batch of m trajectories."""
         strata = jax.vmap(envvars.stratum_index)(trajs.z)
-        u, q = jax.vmap(critic_reinforce, (0, 0, None))(
-            trajs, state.baseline.value[strata], config.gamma
-        )
+        u, q, critic_state = critic.advantages(state.critic, trajs, strata)
         log_w = jax.vmap(envvars.log_p)(trajs.z) - jax.vmap(envvars.log_f, (None, 0))(
             state.psi, trajs.z
         )
@@ -123,15 +131,12 @@ def make_train(task: Task, config: Config) -> Trainer:
             psi, opt_state = secondary_optimisation(
                 optimizer, opt_state, psi, grad, envvars, config.q_min
             )
-        baseline = state.baseline
-        for j in range(trajs.z.shape[0]):
-            baseline = update_baseline(baseline, strata[j], q[j], trajs.mask[j], config.baseline_lr)
         return state._replace(
             theta=state.theta + d_theta,
             primary=primary,
             psi=psi,
             opt_state=opt_state,
-            baseline=baseline,
+            critic=critic_state,
             env_steps=state.env_steps + jnp.sum(trajs.mask).astype(jnp.int32),
         )
 
