@@ -135,3 +135,51 @@ def test_timeout_penalty_and_frozen_state_after_done():
     expected = 1000 * (1 + 500 * (0.5 - float(state.max_reached)) / 1.7)
     np.testing.assert_allclose(pens, [1000, 1000, expected, 0, 0], rtol=1e-5)
     assert bool(done) and int(state.time) == 3
+
+
+def test_four_feature_task_probabilities_and_conditions():
+    import offer
+
+    task = offer.make("mountain-car-4feature")
+    ev, env = task.envvars, task.env
+    strata, p_z = ev.strata(), ev.stratum_p()
+    assert strata.shape == (16, 4)
+    np.testing.assert_allclose(p_z.sum(), 1.0, rtol=1e-12)
+    rare = np.array([float(env.rare(jnp.asarray(z))) for z in strata])
+    assert np.all(rare == strata[:, 0] * strata[:, 1])  # rare iff both triggers fire
+    np.testing.assert_allclose(p_z[rare == 1].sum(), 0.01, rtol=1e-12)
+
+    key = jax.random.PRNGKey(0)
+    step = jax.jit(env.step)
+
+    def velocity_change(z, action, k=key):
+        state = env.reset(key, jnp.asarray(z, jnp.float32))._replace(position=jnp.float32(-0.5))
+        return float(step(k, state, jnp.int32(action))[0].velocity)
+
+    # slippery: the engine's contribution is scaled by 0.7
+    push = velocity_change([0, 0, 0, 0], 2) - velocity_change([0, 0, 0, 0], 1)
+    slip = velocity_change([0, 0, 1, 0], 2) - velocity_change([0, 0, 1, 0], 1)
+    np.testing.assert_allclose(push, 0.001, rtol=1e-3)
+    np.testing.assert_allclose(slip, 0.0007, rtol=1e-3)
+    # jittery: Gaussian noise of std 0.0005 on the velocity, absent otherwise
+    keys = jax.random.split(key, 4000)
+    calm = [velocity_change([0, 0, 0, 0], 1, k) for k in keys[:3]]
+    assert len(set(calm)) == 1
+    jit = (
+        np.array(
+            jax.vmap(
+                lambda k: (
+                    step(
+                        k,
+                        env.reset(key, jnp.array([0.0, 0, 0, 1]))._replace(
+                            position=jnp.float32(-0.5)
+                        ),
+                        jnp.int32(1),
+                    )[0].velocity
+                )
+            )(keys)
+        )
+        - calm[0]
+    )
+    assert abs(jit.mean()) < 4 * 0.0005 / np.sqrt(jit.size)
+    assert abs(jit.std() / 0.0005 - 1) < 4 / np.sqrt(2 * jit.size)

@@ -15,6 +15,7 @@ from offer.results import load_results  # noqa: E402
 COLOURS = {"offer": "tab:blue", "pg": "black"}
 LABELS = {"offer": "OFFER", "pg": "PG baseline"}
 STYLES = ("--", ":", "-.", (0, (1, 3)), (0, (5, 2, 1, 2)))
+MAX_STRATA_LINES = 4  # with more strata (16 for the 4-feature task) only the combined curve
 
 
 def _mean_se(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -43,9 +44,9 @@ def plot_results(out: str | Path, figure: str | Path | None = None) -> Path:
     for algo in algos:
         colour, label = COLOURS.get(algo), LABELS.get(algo, algo)
         steps = _by_run(curves, algo, "env_steps").mean(axis=0)
-        columns = [("penalty", "-", "combined")] + [
-            (f"penalty_{s}", STYLES[i % len(STYLES)], s) for i, s in enumerate(strata)
-        ]
+        columns = [("penalty", "-", "combined")]
+        if len(strata) <= MAX_STRATA_LINES:
+            columns += [(f"penalty_{s}", STYLES[i % len(STYLES)], s) for i, s in enumerate(strata)]
         for column, style, what in columns:
             mean, se = _mean_se(_by_run(curves, algo, column))
             ax_j.plot(

@@ -88,7 +88,9 @@ def softmax_probs(theta: np.ndarray, tiles: list[int]) -> np.ndarray:
 def rollout(
     rng: np.random.Generator, task: Task, theta: np.ndarray, z: np.ndarray
 ) -> ReferenceTrajectory:
-    """Alg. 3 line 2 for mountain car, stepping in Python."""
+    """Alg. 3 line 2 for mountain car (rare flag z[0], no slippery/jittery), stepping in Python."""
+    if task.env.rare_from != (0,) or task.env.slippery_from is not None:
+        raise NotImplementedError("the reference covers the unaliased and aliased mountain cars")
     pr = task.env.params
     rare = bool(z[0])
     position = rng.uniform(pr.start_low, pr.start_high)

@@ -51,9 +51,26 @@ def _mountain_car(aliased: bool) -> Task:
     )
 
 
+def _mountain_car_4feature() -> Task:
+    """Figure 1c: two triggers that make the rare event together, slippery and jittery."""
+    features = TileCoding(low=(-1.2, -0.07), high=(0.6, 0.07), tiles=6, tilings=4, copies=2)
+    return Task(
+        name="mountain-car-4feature",
+        env=MountainCar(observe_event=True, rare_from=(0, 1), slippery_from=2, jittery_from=3),
+        envvars=BernoulliProduct(
+            ("trigger_a", "trigger_b", "slippery", "jittery"), (0.1, 0.1, 0.2, 0.2)
+        ),
+        features=features,
+        policy=LinearSoftmax(features.dim, 3),
+        description="Figure 1c: mountain car, rare event iff both triggers (0.1 each, so P=0.01),"
+        " slippery (0.2: weaker engine) and jittery (0.2: noisy velocity); rare flag observed",
+    )
+
+
 _REGISTRY = {
     "mountain-car-unaliased": lambda: _mountain_car(aliased=False),
     "mountain-car-aliased": lambda: _mountain_car(aliased=True),
+    "mountain-car-4feature": _mountain_car_4feature,
 }
 
 

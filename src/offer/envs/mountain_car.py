@@ -17,7 +17,14 @@ Our choices, where the paper is silent (its supplement is not public), and why:
   position)`` is charged; it rewards swinging higher and makes the penalty informative. With these
   choices plain PG learns normal events (DESIGN.md s.2), which the tests and experiments confirm.
 
-Penalty: 1 per step (x1000 in a rare event) plus the timeout term. The rare flag is ``z[0]``.
+Penalty: 1 per step (x1000 in a rare event) plus the timeout term. Which entries of z make the
+rare event is configurable (``rare_from``: the rare event happens when all of them are 1), for
+the 4-feature task (Figure 1c), which also has two milder conditions (our choices):
+
+- *slippery* (``slippery_from``): the engine's force is scaled by ``slippery_force = 0.7``, so
+  the car needs more swings; penalties are not scaled.
+- *jittery* (``jittery_from``): Gaussian noise of std ``jitter = 0.0005`` (half the engine's
+  push per step) is added to the velocity every step.
 """
 
 from __future__ import annotations
@@ -46,6 +53,8 @@ class MountainCarParams:
     rare_shift: float = 0.25
     rare_scale: float = 1000.0
     timeout_penalty: float = 500.0
+    slippery_force: float = 0.7
+    jitter: float = 0.0005
 
 
 class MountainCarState(NamedTuple):
@@ -65,6 +74,13 @@ class MountainCar:
 
     params: MountainCarParams = MountainCarParams()
     observe_event: bool = False
+    rare_from: tuple[int, ...] = (0,)
+    slippery_from: int | None = None
+    jittery_from: int | None = None
+
+    def rare(self, z: jax.Array) -> jax.Array:
+        """1.0 in a rare event (every z in ``rare_from`` is 1), else 0.0."""
+        return jnp.prod(z[jnp.asarray(self.rare_from)])
 
     @property
     def max_steps(self) -> int:
@@ -82,15 +98,20 @@ class MountainCar:
         self, key: jax.Array, state: MountainCarState, action: jax.Array
     ) -> tuple[MountainCarState, jax.Array, jax.Array]:
         """One transition; Gymnasium's dynamics with the slope shifted in a rare event."""
-        del key  # the dynamics are deterministic given the state
         pr = self.params
-        rare = state.z[0]
+        rare = self.rare(state.z)
         shift = pr.rare_shift * rare
+        force = pr.force
+        if self.slippery_from is not None:
+            force = force * jnp.where(state.z[self.slippery_from] > 0.5, pr.slippery_force, 1.0)
         velocity = (
             state.velocity
-            + (action - 1) * pr.force
+            + (action - 1) * force
             + jnp.cos(3.0 * (state.position - shift)) * (-pr.gravity)
         )
+        if self.jittery_from is not None:
+            noise = pr.jitter * jax.random.normal(key, (), jnp.float32)
+            velocity = velocity + jnp.where(state.z[self.jittery_from] > 0.5, noise, 0.0)
         velocity = jnp.clip(velocity, -pr.max_speed, pr.max_speed)
         position = jnp.clip(state.position + velocity, pr.min_position, pr.max_position)
         velocity = jnp.where((position == pr.min_position) & (velocity < 0), 0.0, velocity)
@@ -110,5 +131,5 @@ class MountainCar:
         """(position, velocity), followed by the rare flag when the event is observed."""
         obs = jnp.stack([state.position, state.velocity])
         if self.observe_event:
-            obs = jnp.concatenate([obs, state.z[:1]])
+            obs = jnp.concatenate([obs, self.rare(state.z)[None]])
         return obs
