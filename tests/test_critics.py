@@ -20,7 +20,7 @@ def _chain_episode(start: int) -> Trajectory:
         idx=jnp.asarray(states[:, None], jnp.int32),
         val=jnp.ones((N, 1), jnp.float32),
         action=jnp.zeros(N, jnp.int32),
-        pi=jnp.ones((N, 3)) / 3,
+        dist=jnp.ones((N, 3)) / 3,
         penalty=jnp.asarray(mask),
         mask=jnp.asarray(mask),
         z=jnp.zeros(1),

@@ -35,8 +35,8 @@ def test_sample_follows_probabilities(key):
     policy = LinearSoftmax(4, 3)
     theta = jnp.array([[0.0, 1.0, -1.0]] * 4)
     idx, val = jnp.array([0, 2]), jnp.array([1.0, 0.5])
-    keys = jax.random.split(key, 20000)
-    actions, pi = jax.vmap(policy.sample, (0, None, None, None))(keys, theta, idx, val)
+    noise = policy.noise(key, 20000)
+    actions, pi = jax.vmap(policy.act, (None, None, None, 0))(theta, idx, val, noise)
     freq = np.bincount(np.asarray(actions), minlength=3) / actions.size
     se = np.sqrt(pi[0] * (1 - pi[0]) / actions.size)
     assert np.all(np.abs(freq - pi[0]) < 4 * se)
@@ -66,3 +66,30 @@ def test_tile_coding_equals_reference_and_is_one_hot_per_tiling(task_name):
         seen.update(idx.tolist())
     assert max(seen) < tc.dim
     assert len(seen) > 0.5 * tc.dim  # random inputs reach most tiles
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_gaussian_grad_and_hessian_diagonal_equal_autodiff(seed):
+    from offer.policies import LinearGaussian
+
+    dim, n_actions, k = 10, 3, 4
+    policy = LinearGaussian(dim, n_actions, sigma=0.4)
+    rng = np.random.default_rng(seed)
+    theta = jnp.asarray(rng.normal(size=(dim, n_actions)), jnp.float32)
+    idx = jnp.asarray(rng.choice(dim, size=k, replace=False), jnp.int32)
+    val = jnp.asarray(rng.uniform(0.0, 2.0, size=k), jnp.float32)
+    action, mu = policy.act(theta, idx, val, jnp.asarray(rng.normal(size=n_actions), jnp.float32))
+
+    def log_pi(th):
+        return policy.log_prob(th, idx, val, action)
+
+    grad = scatter(dim, idx, policy.grad_log_prob_rows(mu, val, action))
+    hess = scatter(dim, idx, policy.hess_diag_rows(mu, val))
+    np.testing.assert_allclose(grad, jax.grad(log_pi)(theta), rtol=1e-5, atol=1e-5)
+    full = jax.hessian(log_pi)(theta).reshape(dim * n_actions, dim * n_actions)
+    np.testing.assert_allclose(hess.reshape(-1), jnp.diag(full), rtol=1e-5, atol=1e-5)
+    # the density integrates the noise correctly: log pi equals the normal log density
+    expected = -0.5 * np.sum(((np.asarray(action) - np.asarray(mu)) / 0.4) ** 2) - n_actions * (
+        np.log(0.4) + 0.5 * np.log(2 * np.pi)
+    )
+    np.testing.assert_allclose(log_pi(theta), expected, rtol=1e-5)

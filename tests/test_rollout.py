@@ -9,21 +9,21 @@ import numpy as np
 import pytest
 
 import offer
-from offer.rollout import Trajectory, episode_noise, rollout_batch, sample_action
+from offer.policies import categorical_from_uniform
+from offer.rollout import Trajectory, episode_noise, rollout_batch
 
 
 def plain_rollout(key, task, theta, z):
     """The obvious version: one episode, a scan over every step up to the cap."""
     env, features, policy = task.env, task.features, task.policy
-    key_reset, key_env, uniforms = episode_noise(key, env.max_steps)
+    key_reset, key_env, noise = episode_noise(key, task, env.max_steps)
 
     def body(state, t):
         idx, val = features(env.observation(state))
-        pi = policy.probs(theta, idx, val)
-        action = sample_action(pi, uniforms[t])
+        action, dist = policy.act(theta, idx, val, noise[t])
         alive = ~state.done
         state, penalty, _ = env.step(jax.random.fold_in(key_env, t), state, action)
-        return state, (idx, val, action, pi, penalty, alive.astype(jnp.float32))
+        return state, (idx, val, action, dist, penalty, alive.astype(jnp.float32))
 
     state = env.reset(key_reset, z)
     _, out = jax.lax.scan(body, state, jnp.arange(env.max_steps))
@@ -61,7 +61,7 @@ def test_rollout_batch_equals_plain_scan(task_name, goal):
     taken = np.asarray(slow.mask) > 0
     for name, a, b in zip(Trajectory._fields, fast, slow, strict=True):
         a, b = np.asarray(a), np.asarray(b)
-        if name in ("idx", "val", "action", "pi"):  # after the end: padding of no meaning
+        if name in ("idx", "val", "action", "dist"):  # after the end: padding of no meaning
             a, b = a[taken], b[taken]
         np.testing.assert_allclose(a, b, rtol=1e-6, atol=1e-6, err_msg=name)
 
@@ -69,7 +69,7 @@ def test_rollout_batch_equals_plain_scan(task_name, goal):
 def test_sample_action_is_categorical(key):
     pi = jnp.array([0.2, 0.5, 0.3])
     u = jax.random.uniform(key, (30000,))
-    actions = np.asarray(jax.vmap(sample_action, (None, 0))(pi, u))
+    actions = np.asarray(jax.vmap(categorical_from_uniform, (None, 0))(pi, u))
     freq = np.bincount(actions, minlength=3) / actions.size
     se = np.sqrt(np.asarray(pi) * (1 - np.asarray(pi)) / actions.size)
     assert np.all(np.abs(freq - np.asarray(pi)) < 4 * se)

@@ -15,7 +15,7 @@ from typing import NamedTuple
 import jax
 import jax.numpy as jnp
 
-from offer.policies import LinearSoftmax, scatter
+from offer.policies import Policy, scatter
 from offer.rollout import Trajectory
 
 
@@ -32,12 +32,12 @@ def init_primary(theta: jax.Array) -> PrimaryState:
 
 
 def gradient_and_hessian(
-    policy: LinearSoftmax, traj: Trajectory, u: jax.Array, q: jax.Array, gamma: float
+    policy: Policy, traj: Trajectory, u: jax.Array, q: jax.Array, gamma: float
 ) -> tuple[jax.Array, jax.Array]:
     """Alg. 4 lines 7-8 without w: sum_t gamma^t grad log pi u_t and sum_t gamma^t diag H q_t."""
     discount = gamma ** jnp.arange(traj.mask.shape[0], dtype=jnp.float32)
-    grad_rows = jax.vmap(policy.grad_log_prob_rows)(traj.pi, traj.val, traj.action)
-    hess_rows = jax.vmap(policy.hess_diag_rows)(traj.pi, traj.val)
+    grad_rows = jax.vmap(policy.grad_log_prob_rows)(traj.dist, traj.val, traj.action)
+    hess_rows = jax.vmap(policy.hess_diag_rows)(traj.dist, traj.val)
     g = scatter(policy.dim, traj.idx, grad_rows * (discount * u)[:, None, None])
     h = scatter(policy.dim, traj.idx, hess_rows * (discount * q)[:, None, None])
     return g, h

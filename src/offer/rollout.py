@@ -1,8 +1,7 @@
 """Sampling one trajectory with pi_theta and fixed environment variables z (Alg. 3 line 2).
 
 Speed (see ``offer bench``): all the episode's randomness is drawn up front (the reset key and
-one uniform per step; actions are sampled by inverting pi's CDF, which is exactly categorical
-sampling), and the episode is stepped in blocks of ``BLOCK`` steps inside a while loop that stops
+the policy's noise for every step, see ``policies.py``), and the episode is stepped in blocks of ``BLOCK`` steps inside a while loop that stops
 once every episode of the batch (``rollout_batch``) has ended, instead of always padding to
 the cap.
 """
@@ -28,23 +27,20 @@ class Trajectory(NamedTuple):
 
     idx: jax.Array  # int32[T, k] active feature indices of s_t
     val: jax.Array  # float32[T, k] their values
-    action: jax.Array  # int32[T] a_t
-    pi: jax.Array  # float32[T, A] pi(.|s_t)
+    action: jax.Array  # int32[T] (discrete) or float32[T, A] (continuous) a_t
+    dist: jax.Array  # float32[T, A] pi(.|s_t): probabilities (softmax) or mean (Gaussian)
     penalty: jax.Array  # float32[T] penalty of step t (the negative of r_t)
     mask: jax.Array  # float32[T] 1 where step t was taken
     z: jax.Array  # float32[n_z] the episode's environment variables
 
 
-def episode_noise(key: jax.Array, horizon: int) -> tuple[jax.Array, jax.Array, jax.Array]:
-    """The reset key, the environment-step key and one uniform per (padded) step."""
-    key_reset, key_env, key_u = jax.random.split(key, 3)
+def episode_noise(
+    key: jax.Array, task: Task, horizon: int
+) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """The reset key, the environment-step key and the policy's noise for every (padded) step."""
+    key_reset, key_env, key_policy = jax.random.split(key, 3)
     padded = -(-horizon // BLOCK) * BLOCK
-    return key_reset, key_env, jax.random.uniform(key_u, (padded,))
-
-
-def sample_action(pi: jax.Array, u: jax.Array) -> jax.Array:
-    """The action whose interval of pi's CDF contains the uniform u."""
-    return jnp.sum(u > jnp.cumsum(pi)[:-1]).astype(jnp.int32)
+    return key_reset, key_env, task.policy.noise(key_policy, padded)
 
 
 def rollout_batch(
@@ -61,27 +57,26 @@ def rollout_batch(
     horizon = env.max_steps
     batch = keys.shape[0]
     owner = jnp.arange(batch) if owner is None else owner
-    key_reset, key_env, uniforms = jax.vmap(episode_noise, (0, None))(keys, horizon)
+    key_reset, key_env, noise = jax.vmap(episode_noise, (0, None, None))(keys, task, horizon)
 
-    def step_one(state, t, u_t, key_env_b, owner_b):
+    def step_one(state, t, noise_t, key_env_b, owner_b):
         idx, val = features(env.observation(state))
-        pi = policy.probs(theta[owner_b], idx, val)
-        action = sample_action(pi, u_t)
+        action, dist = policy.act(theta[owner_b], idx, val, noise_t)
         alive = ~state.done & (t < horizon)
         new, penalty, _ = env.step(jax.random.fold_in(key_env_b, t), state, action)
         new = jax.tree.map(lambda a, b: jnp.where(alive, a, b), new, state)
-        record = (idx, val, action, pi, jnp.where(alive, penalty, 0.0), alive.astype(jnp.float32))
+        record = (idx, val, action, dist, jnp.where(alive, penalty, 0.0), alive.astype(jnp.float32))
         return new, record
 
-    def step(carry, u_t):
+    def step(carry, noise_t):
         state, t = carry
-        state, record = jax.vmap(step_one, (0, None, 0, 0, 0))(state, t, u_t, key_env, owner)
+        state, record = jax.vmap(step_one, (0, None, 0, 0, 0))(state, t, noise_t, key_env, owner)
         return (state, t + 1), record
 
     def block(carry):
         b, state, buffers = carry
-        u = jax.lax.dynamic_slice_in_dim(uniforms, b * BLOCK, BLOCK, axis=1).T
-        (state, _), records = jax.lax.scan(step, (state, b * BLOCK), u)
+        block_noise = jnp.swapaxes(jax.lax.dynamic_slice_in_dim(noise, b * BLOCK, BLOCK, 1), 0, 1)
+        (state, _), records = jax.lax.scan(step, (state, b * BLOCK), block_noise)
         buffers = jax.tree.map(
             lambda buf, rec: jax.lax.dynamic_update_slice_in_dim(buf, rec, b * BLOCK, 0),
             buffers,
@@ -94,19 +89,12 @@ def rollout_batch(
         return (b * BLOCK < horizon) & jnp.any(~state.done)
 
     state = jax.vmap(env.reset)(key_reset, z)
-    idx0, val0 = jax.vmap(lambda s: features(env.observation(s)))(state)
-    n = uniforms.shape[1]
-    buffers = (
-        jnp.zeros((n, *idx0.shape), idx0.dtype),
-        jnp.zeros((n, *val0.shape), val0.dtype),
-        jnp.zeros((n, batch), jnp.int32),
-        jnp.zeros((n, batch, policy.n_actions), jnp.float32),
-        jnp.zeros((n, batch), jnp.float32),
-        jnp.zeros((n, batch), jnp.float32),
-    )
+    n = noise.shape[1]
+    _, record = jax.eval_shape(step, (state, jnp.zeros((), jnp.int32)), noise[:, 0])
+    buffers = jax.tree.map(lambda r: jnp.zeros((n, *r.shape), r.dtype), record)
     _, _, buffers = jax.lax.while_loop(running, block, (jnp.zeros((), jnp.int32), state, buffers))
-    idx, val, action, pi, penalty, mask = (jnp.swapaxes(b[:horizon], 0, 1) for b in buffers)
-    return Trajectory(idx, val, action, pi, penalty, mask, z)
+    idx, val, action, dist, penalty, mask = (jnp.swapaxes(b[:horizon], 0, 1) for b in buffers)
+    return Trajectory(idx, val, action, dist, penalty, mask, z)
 
 
 def rollout(key: jax.Array, task: Task, theta: jax.Array, z: jax.Array) -> Trajectory:
