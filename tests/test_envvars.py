@@ -60,3 +60,39 @@ def test_bad_probabilities_are_refused():
         EV.with_p(b=-0.1)
     with pytest.raises(ValueError, match="unknown environment variable"):
         EV.with_p(wind=0.1)
+
+
+def test_normal_proposal_log_f_gradient_strata_and_projection():
+    from offer.envvars import Normal
+
+    ev = Normal("wall", 3.0, 0.6)
+    rng = np.random.default_rng(0)
+    for _ in range(5):
+        psi = jnp.asarray([rng.normal(2.5, 0.5), np.log(rng.uniform(0.6, 2.0))], jnp.float32)
+        z = jnp.asarray([rng.normal(2.5, 1.0)], jnp.float32)
+        np.testing.assert_allclose(ev.grad_log_f(psi, z), jax.grad(ev.log_f)(psi, z), rtol=1e-4)
+    np.testing.assert_allclose(
+        ev.log_f(ev.psi_true(), jnp.array([2.0])), ev.log_p(jnp.array([2.0]))
+    )
+    from math import erf, sqrt
+
+    np.testing.assert_allclose(
+        np.exp(ev.log_p(jnp.array([2.0]))),
+        np.exp(-0.5 * (1 / 0.6) ** 2) / (0.6 * sqrt(2 * np.pi)),
+        rtol=1e-5,
+    )
+    p_z = ev.stratum_p()
+    np.testing.assert_allclose(p_z.sum(), 1.0, rtol=1e-12)
+    # the cells below 1.5 carry P(wall < 1.5) = Phi(-2.5)
+    mids = ev.strata()[:, 0]
+    width = mids[1] - mids[0]
+    below = mids + width / 2 <= 1.5 + 1e-6
+    np.testing.assert_allclose(p_z[below].sum(), 0.5 * (1 + erf(-2.5 / sqrt(2))), rtol=1e-4)
+    for s, m in enumerate(mids):
+        assert int(ev.stratum_index(jnp.asarray([m]))) == s
+    q = ev.report(ev.project(jnp.array([100.0, -5.0]), 0.0))
+    np.testing.assert_allclose(q, [3.0 + 6 * 0.6, 0.6], rtol=1e-5)
+    z = jax.vmap(ev.sample_f, (0, None))(
+        jax.random.split(jax.random.PRNGKey(0), 20000), jnp.asarray([2.0, np.log(1.2)])
+    )
+    assert abs(float(z.mean()) - 2.0) < 4 * 1.2 / np.sqrt(20000)

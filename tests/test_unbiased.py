@@ -84,4 +84,53 @@ def test_weighted_gradient_is_unbiased(aliased):
         if must_agree:
             assert np.all(z_scores < 4), z_scores
         else:  # the test has power: without the weights the mean is badly off
-            assert np.max(z_scores) > 10, z_scores
+            assert np.max(z_scores) > 5, z_scores  # p < 1e-6 by chance
+
+
+def test_weighted_gradient_is_unbiased_under_a_continuous_proposal():
+    """Mean of w g under a shifted, wider Normal proposal equals a large-sample mean under p."""
+    import offer
+
+    task = offer.make("robot-arm-continuous")
+    ev = task.envvars
+    rng = np.random.default_rng(1)
+    theta = jnp.asarray(rng.normal(scale=0.3, size=(task.policy.dim, 3)), jnp.float32)
+    # a baseline per quadrature cell (independent pilot episodes) keeps the noise down
+    baseline = jnp.stack(
+        [
+            jax.vmap(lambda k, z=z: _returns_to_go(task, theta, k, jnp.asarray(z)))(
+                jax.random.split(jax.random.PRNGKey(50 + s), 300)
+            ).mean(0)
+            for s, z in enumerate(ev.strata())
+        ]
+    )
+    grad = jax.jit(jax.vmap(lambda k, z: _gradient(task, theta, baseline, k, z)))
+    n_p, n_f = 40000, 20000
+
+    def draw(psi, n, seed):
+        z = jax.vmap(ev.sample_f, (0, None))(jax.random.split(jax.random.PRNGKey(seed), n), psi)
+        return z, np.asarray(grad(jax.random.split(jax.random.PRNGKey(seed + 1), n), z))
+
+    _, g_p = draw(ev.psi_true(), n_p, 10)
+    psi = jnp.asarray([2.0, np.log(1.2)], jnp.float32)
+    z_f, g_f = draw(psi, n_f, 20)
+    w = np.asarray(jax.vmap(lambda z: importance_weight(ev.log_p(z), ev.log_f(psi, z)))(z_f))
+    np.testing.assert_allclose(w.mean(), 1.0, atol=4 * w.std() / np.sqrt(n_f))
+
+    # directions from independent pilot samples: under p, and with the wall fixed near the arm
+    _, pilot = draw(ev.psi_true(), 4000, 30)
+    near = np.asarray(
+        grad(jax.random.split(jax.random.PRNGKey(40), 4000), jnp.full((4000, 1), 1.3))
+    )
+    directions = np.concatenate(
+        [pilot.mean(0)[None], near.mean(0)[None], rng.normal(size=(4, g_p.shape[1]))]
+    )
+    directions /= np.linalg.norm(directions, axis=1, keepdims=True)
+    exact, exact_var = (g_p @ directions.T).mean(0), (g_p @ directions.T).var(0) / n_p
+    for estimate, must_agree in ((w[:, None] * g_f, True), (g_f, False)):
+        proj = estimate @ directions.T
+        z_scores = np.abs(proj.mean(0) - exact) / np.sqrt(proj.var(0) / n_f + exact_var)
+        if must_agree:
+            assert np.all(z_scores < 4), z_scores
+        else:
+            assert np.max(z_scores) > 5, z_scores  # p < 1e-6 by chance

@@ -118,7 +118,7 @@ def run_experiment(
         "runs": runs,
         "seed": seed,
         "configs": [c.to_dict() for c in configs],
-        "envvars": {"names": list(task.envvars.names), "p": list(task.envvars.p)},
+        "envvars": task.envvars.describe(),
         "wall_time_s": timings,
     }
     save_results(out, task, resolved, all_curves, force=force)

@@ -2,8 +2,14 @@
 
 An episode's environment variables ``z`` are drawn once at reset. The true distribution ``p``
 is what deployment sees; the proposal ``f_psi`` is what the simulator samples from during
-training. ``BernoulliProduct`` is a product of independent Bernoulli variables; the proposal is
-parameterised by one logit per variable, ``psi``.
+training. Two families share one interface (``log_p``, ``log_f``, ``grad_log_f``, ``sample_f``,
+``psi_init``, ``psi_true``, ``project``, ``report``, and strata for evaluation):
+
+- ``BernoulliProduct``: independent Bernoulli variables; the proposal has one logit per
+  variable, ``psi``. Its strata are every value of z, evaluated exactly.
+- ``Normal``: one continuous variable; the proposal is a Normal with ``psi = (mean, log std)``.
+  Its strata are equal-width cells over mean +- 6 std with their exact probabilities (midpoint
+  quadrature of the expected penalty).
 
 Keeping f non-zero (the paper's assumption 1): the proposal's probabilities are confined to
 ``[q_min, 1 - q_min]`` by *projecting the logits* after every secondary step (``project``).
@@ -15,6 +21,7 @@ touched the bound, and the proposal could never come back; with the projection t
 from __future__ import annotations
 
 import itertools
+import math
 from dataclasses import dataclass
 
 import jax
@@ -90,6 +97,22 @@ class BernoulliProduct:
         """The proposal's probabilities q = sigmoid(psi), one per variable."""
         return jax.nn.sigmoid(psi)
 
+    def report_names(self) -> tuple[str, ...]:
+        """Names of the proposal's reported parameters (its probabilities)."""
+        return self.names
+
+    def report(self, psi: jax.Array) -> jax.Array:
+        """The proposal's reported parameters: its probabilities."""
+        return self.probs(psi)
+
+    def describe(self) -> dict:
+        """The true distribution, for config.json."""
+        return {"family": "bernoulli", "names": list(self.names), "p": list(self.p)}
+
+    def psi_init(self, proposal_init: float, q_min: float) -> jax.Array:
+        """OFFER's initial proposal: every probability ``proposal_init`` (DESIGN.md s.2)."""
+        return self.project(self.psi_from_probs(proposal_init), q_min)
+
     def psi_from_probs(self, q: float | tuple[float, ...]) -> jax.Array:
         """Logits of a proposal with probabilities q (a scalar applies to every variable)."""
         q = np.broadcast_to(np.asarray(q, np.float64), (self.size,))
@@ -132,3 +155,119 @@ class BernoulliProduct:
 def _bernoulli_log_prob(q: jax.Array, z: jax.Array) -> jax.Array:
     """Sum over variables of log q^z (1-q)^(1-z)."""
     return jnp.sum(jnp.where(z > 0.5, jnp.log(q), jnp.log1p(-q)))
+
+
+def _normal_log_pdf(x: jax.Array, mean: jax.Array, std: jax.Array) -> jax.Array:
+    """log N(x; mean, std^2)."""
+    return -0.5 * ((x - mean) / std) ** 2 - jnp.log(std) - 0.5 * math.log(2 * math.pi)
+
+
+def _normal_cdf(x: float, mean: float, std: float) -> float:
+    """The Normal CDF."""
+    return 0.5 * (1.0 + math.erf((x - mean) / (std * math.sqrt(2.0))))
+
+
+@dataclass(frozen=True)
+class Normal:
+    """One continuous environment variable, true N(mean, std^2), proposal N(mu, sigma^2).
+
+    The proposal's std is kept in [std, 4 std] and its mean within mean +- 6 std (``project``):
+    a proposal at least as wide as p keeps w = p/f bounded (assumption 1 and bounded weights,
+    the analogue of ``q_min``). OFFER starts from mu = mean and sigma = 2 std (``psi_init``), wide
+    enough to sample the thin tail, as the Bernoulli proposal starts at 0.5 rather than at p.
+    """
+
+    name: str
+    mean: float
+    std: float
+    cells: int = 24
+    width: float = 6.0
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """The variable's name, as a 1-tuple."""
+        return (self.name,)
+
+    @property
+    def size(self) -> int:
+        """One variable."""
+        return 1
+
+    @property
+    def n_strata(self) -> int:
+        """Number of quadrature cells."""
+        return self.cells
+
+    def log_p(self, z: jax.Array) -> jax.Array:
+        """log p(z) under N(mean, std^2)."""
+        return _normal_log_pdf(z[0], self.mean, self.std)
+
+    def log_f(self, psi: jax.Array, z: jax.Array) -> jax.Array:
+        """log f_psi(z) under N(psi[0], exp(psi[1])^2)."""
+        return _normal_log_pdf(z[0], psi[0], jnp.exp(psi[1]))
+
+    def grad_log_f(self, psi: jax.Array, z: jax.Array) -> jax.Array:
+        """Gradient of log f_psi(z) in (mu, log sigma): ((z-mu)/s^2, (z-mu)^2/s^2 - 1)."""
+        scaled = (z[0] - psi[0]) / jnp.exp(psi[1])
+        return jnp.stack([scaled / jnp.exp(psi[1]), scaled**2 - 1.0])
+
+    def sample_f(self, key: jax.Array, psi: jax.Array) -> jax.Array:
+        """Draw z ~ f_psi, shape (1,)."""
+        return psi[0] + jnp.exp(psi[1]) * jax.random.normal(key, (1,))
+
+    def psi_true(self) -> jax.Array:
+        """The proposal equal to p (the PG baseline)."""
+        return jnp.asarray([self.mean, math.log(self.std)], jnp.float32)
+
+    def psi_init(self, proposal_init: float, q_min: float) -> jax.Array:
+        """OFFER's initial proposal: N(mean, (2 std)^2); the Bernoulli arguments do not apply."""
+        del proposal_init, q_min
+        return jnp.asarray([self.mean, math.log(2.0 * self.std)], jnp.float32)
+
+    def project(self, psi: jax.Array, q_min: float) -> jax.Array:
+        """Keep the proposal's std in [std, 4 std] and its mean within mean +- 6 std."""
+        del q_min
+        mu = jnp.clip(psi[0], self.mean - self.width * self.std, self.mean + self.width * self.std)
+        log_sigma = jnp.clip(psi[1], math.log(self.std), math.log(4.0 * self.std))
+        return jnp.stack([mu, log_sigma])
+
+    def report_names(self) -> tuple[str, ...]:
+        """The proposal's mean and std."""
+        return (f"{self.name}_mean", f"{self.name}_std")
+
+    def report(self, psi: jax.Array) -> jax.Array:
+        """(mu, sigma) of the proposal."""
+        return jnp.stack([psi[0], jnp.exp(psi[1])])
+
+    def describe(self) -> dict:
+        """The true distribution, for config.json."""
+        return {"family": "normal", "names": [self.name], "mean": self.mean, "std": self.std}
+
+    def _edges(self) -> np.ndarray:
+        lo, hi = self.mean - self.width * self.std, self.mean + self.width * self.std
+        return np.linspace(lo, hi, self.cells + 1)
+
+    def strata(self) -> np.ndarray:
+        """Cell midpoints, shape (cells, 1)."""
+        e = self._edges()
+        return ((e[:-1] + e[1:]) / 2)[:, None].astype(np.float32)
+
+    def stratum_p(self) -> np.ndarray:
+        """Each cell's probability under p (the two tails beyond 6 std folded into the ends)."""
+        cdf = np.array([_normal_cdf(x, self.mean, self.std) for x in self._edges()])
+        cdf[0], cdf[-1] = 0.0, 1.0
+        return np.diff(cdf)
+
+    def stratum_index(self, z: jax.Array) -> jax.Array:
+        """The cell holding z (values beyond the range go to the end cells)."""
+        e = self._edges()
+        cell = jnp.floor((z[0] - e[0]) / (e[1] - e[0])).astype(jnp.int32)
+        return jnp.clip(cell, 0, self.cells - 1)
+
+    def stratum_names(self) -> tuple[str, ...]:
+        """Labels like ``wall@1.35`` (the cell midpoint)."""
+        return tuple(f"{self.name}@{x:.2f}" for x in self.strata()[:, 0])
+
+    def with_p(self, **p: float) -> Normal:
+        """Not available: a Normal variable has no probability to set."""
+        raise ValueError(f"{self.name!r} is a Normal environment variable, not a probability")

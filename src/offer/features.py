@@ -61,3 +61,30 @@ class TileCoding:
             copy = jnp.clip(obs[n].astype(jnp.int32), 0, self.copies - 1)
             idx = idx + copy * self.tilings * self.cells_per_tiling
         return idx, jnp.ones((self.tilings,), jnp.float32)
+
+
+@dataclass(frozen=True)
+class ModulatedTileCoding:
+    """A tile coding shared by all inputs plus a copy whose values scale with one input.
+
+    The copy's features have value ``m = clip((mod_high - obs[mod_index]) / (mod_high -
+    mod_low), 0, 1)``: 0 when that input is at ``mod_high`` (a far wall), 1 at ``mod_low`` (a
+    near one). Parameters of the shared part are used in every episode, so what is learned far
+    from the wall carries over to near-wall episodes, and the copy learns the correction.
+    """
+
+    tiling: TileCoding
+    mod_index: int
+    mod_low: float
+    mod_high: float
+
+    @property
+    def dim(self) -> int:
+        """Total number of features."""
+        return 2 * self.tiling.dim
+
+    def __call__(self, obs: jax.Array) -> tuple[jax.Array, jax.Array]:
+        """Indices and values of the shared tiles and of their modulated copy."""
+        idx, val = self.tiling(obs)
+        m = jnp.clip((self.mod_high - obs[self.mod_index]) / (self.mod_high - self.mod_low), 0, 1)
+        return jnp.concatenate([idx, idx + self.tiling.dim]), jnp.concatenate([val, m * val])

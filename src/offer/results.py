@@ -60,7 +60,7 @@ def curve_rows(task: Task, curves: Curves) -> list[dict[str, Any]]:
             }
             for s, label in enumerate(strata):
                 row[f"penalty_{label}"] = float(curves.penalty_strata[run, point, s])
-            for v, name in enumerate(task.envvars.names):
+            for v, name in enumerate(task.envvars.report_names()):
                 row[f"q_{name}"] = float(curves.q[run, point, v])
             rows.append(row)
     return rows
@@ -82,7 +82,7 @@ def summarise(task: Task, curves: Curves) -> dict[str, Any]:
     }
     for s, label in enumerate(task.envvars.stratum_names()):
         out[f"penalty_{label}"] = mean_se(curves.penalty_strata[:, -1, s])
-    for v, name in enumerate(task.envvars.names):
+    for v, name in enumerate(task.envvars.report_names()):
         out[f"q_{name}"] = mean_se(curves.q[:, -1, v])
     return out
 

@@ -7,9 +7,10 @@ from typing import Any
 
 from offer.config import ConfigError
 from offer.envs import MountainCar
-from offer.envvars import BernoulliProduct
-from offer.features import TileCoding
-from offer.policies import LinearSoftmax
+from offer.envs.robot_arm import RobotArm, RobotArmParams
+from offer.envvars import BernoulliProduct, Normal
+from offer.features import ModulatedTileCoding, TileCoding
+from offer.policies import LinearGaussian, LinearSoftmax
 
 
 @dataclass(frozen=True, eq=False)
@@ -18,7 +19,7 @@ class Task:
 
     name: str
     env: Any
-    envvars: BernoulliProduct
+    envvars: BernoulliProduct | Normal
     features: TileCoding
     policy: LinearSoftmax
     defaults: dict[str, Any] = field(default_factory=dict)
@@ -67,10 +68,42 @@ def _mountain_car_4feature() -> Task:
     )
 
 
+def _robot_arm() -> Task:
+    """Figure 1d: a three-joint arm; the wall is usually far, near with probability 0.02."""
+    pr = RobotArmParams()
+    tiling = TileCoding(low=pr.low, high=pr.high, tiles=5, tilings=4)
+    features = ModulatedTileCoding(tiling, mod_index=3, mod_low=pr.wall_near, mod_high=pr.wall_far)
+    return Task(
+        name="robot-arm",
+        env=RobotArm(pr),
+        envvars=BernoulliProduct(("near",), (0.02,), stratum_labels=("far", "near")),
+        features=features,
+        policy=LinearGaussian(features.dim, 3, sigma=0.2),
+        description="Figure 1d: 3-joint arm reaching a target; the wall is near (x=1.2, in the"
+        " way of the direct swing) with probability 0.02, else far; penalty distance, 2000 on a"
+        " hit",
+    )
+
+
+def _robot_arm_continuous() -> Task:
+    """Beyond the paper: the wall's position is N(3.0, 0.6^2), whose thin tail nears the arm."""
+    task = _robot_arm()
+    return replace(
+        task,
+        name="robot-arm-continuous",
+        env=RobotArm(task.env.params, wall_from="position"),
+        envvars=Normal("wall", 3.0, 0.6),
+        description="beyond the paper: the arm with the wall at x ~ N(3.0, 0.6^2), so P(x < 1.5)"
+        " = 0.6%; the proposal is a Normal with learned mean and std",
+    )
+
+
 _REGISTRY = {
     "mountain-car-unaliased": lambda: _mountain_car(aliased=False),
     "mountain-car-aliased": lambda: _mountain_car(aliased=True),
     "mountain-car-4feature": _mountain_car_4feature,
+    "robot-arm": _robot_arm,
+    "robot-arm-continuous": _robot_arm_continuous,
 }
 
 

@@ -90,8 +90,7 @@ def make_train(task: Task, config: Config) -> Trainer:
     def init(key: jax.Array) -> RunState:
         key, eval_key = jax.random.split(key)
         theta = policy.init()
-        psi = envvars.psi_from_probs(config.proposal_init) if offer else envvars.psi_true()
-        psi = envvars.project(psi, config.q_min) if offer else psi
+        psi = envvars.psi_init(config.proposal_init, config.q_min) if offer else envvars.psi_true()
         return RunState(
             key,
             eval_key,
@@ -162,7 +161,7 @@ def make_train(task: Task, config: Config) -> Trainer:
             states.env_steps,
             combine_strata(task, strata),
             strata,
-            jax.vmap(envvars.probs)(states.psi),
+            jax.vmap(envvars.report)(states.psi),
         )
         return states._replace(eval_key=keys[:, 0]), point
 
@@ -182,7 +181,7 @@ class Curves:
     env_steps: np.ndarray  # (runs, points) environment steps used for training so far
     penalty: np.ndarray  # (runs, points) expected penalty on the original MDP
     penalty_strata: np.ndarray  # (runs, points, n_strata)
-    q: np.ndarray  # (runs, points, n_vars) proposal probabilities
+    q: np.ndarray  # (runs, points, n_reported) the proposal's probabilities (or mean, std)
 
 
 def parallel_over_runs(
