@@ -114,3 +114,29 @@ def test_config_json_is_fully_resolved(tmp_path):
     (resolved,) = config["configs"]
     assert resolved["alpha"] == 0.05 and resolved["episodes"] == 20
     assert config["envvars"]["p"] == [0.02] and config["task"] == "mountain-car-aliased"
+
+
+@pytest.mark.slow
+def test_reproduce_quick_writes_every_file_of_the_report(tmp_path, capsys):
+    out = tmp_path / "report"
+    assert main(["reproduce", "--quick", "--out", str(out)]) == 0
+    report = (out / "report.md").read_text()
+    for letter, task in zip(
+        "abcde",
+        [
+            "mountain-car-unaliased",
+            "mountain-car-aliased",
+            "mountain-car-4feature",
+            "robot-arm",
+            "robot-arm-continuous",
+        ],
+        strict=True,
+    ):
+        assert (out / f"panel-{letter}.png").stat().st_size > 0
+        for name in ("config.json", "curves.csv", "summary.json", "figure.png"):
+            assert (out / f"panel-{letter}" / name).stat().st_size > 0
+        assert f"`{task}`" in report and f"](panel-{letter}.png)" in report
+    assert report.count("| offer |") == 5 and report.count("| pg |") == 5
+    assert "Total wall time" in report
+    assert main(["reproduce", "--quick", "--out", str(out)]) == 2
+    assert "is not empty" in capsys.readouterr().err

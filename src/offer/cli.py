@@ -168,6 +168,15 @@ def _cmd_demo(args: argparse.Namespace) -> None:
     run_experiment(task, [base.replace(algo=a) for a in ALGOS], DEMO["runs"], 0, out, force=False)
 
 
+def _cmd_reproduce(args: argparse.Namespace) -> None:
+    from offer.report import reproduce
+
+    path = reproduce(
+        args.out, quick=args.quick, force=args.force, seed=args.seed, progress_factory=Progress
+    )
+    print(f"report: {path}")
+
+
 def _cmd_bench(args: argparse.Namespace) -> None:
     from offer.bench import format_table, run_benchmark, write_json
 
@@ -236,6 +245,12 @@ def build_parser() -> argparse.ArgumentParser:
     demo = sub.add_parser("demo", help="a small OFFER-vs-PG experiment with a figure")
     demo.add_argument("--out", default=None, help="results directory (default a fresh offer-demo)")
     demo.set_defaults(func=_cmd_demo)
+    rep = sub.add_parser("reproduce", help="every panel of Figure 1 and a report")
+    rep.add_argument("--quick", action="store_true", help="a small budget (4 runs, 500 episodes)")
+    rep.add_argument("--out", default="report", help="report directory (default report/)")
+    rep.add_argument("--force", action="store_true", help="replace an existing report")
+    rep.add_argument("--seed", type=int, default=0)
+    rep.set_defaults(func=_cmd_reproduce)
     bench = sub.add_parser("bench", help="training throughput against NumPy and Gymnasium")
     bench.add_argument("--runs", default="1,8,48,256", help="comma-separated runs values")
     bench.add_argument("--episodes", type=int, default=250, help="timed episodes per run")
