@@ -16,7 +16,7 @@ from offer.results import ResultsExistError, check_writable, save_results
 from offer.tasks import Task, make, tasks
 from offer.train import train
 
-DEMO = {"task": "mountain-car-unaliased", "runs": 16, "episodes": 3000, "eval_every": 250}
+DEMO = {"task": "mountain-car-unaliased", "runs": 48, "episodes": 3000, "eval_every": 250}
 
 
 class UsageError(Exception):
