@@ -26,6 +26,7 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 
+from offer.config import Config
 from offer.rollout import Trajectory
 
 
@@ -98,27 +99,17 @@ class Critic:
     advantages: Callable[[Any, Trajectory, jax.Array], tuple[jax.Array, jax.Array, Any]]
 
 
-def make_critic(
-    kind: str,
-    n_strata: int,
-    horizon: int,
-    dim: int,
-    gamma: float,
-    baseline_lr: float,
-    lam: float,
-    beta: float,
-) -> Critic:
+def make_critic(config: Config, n_strata: int, horizon: int, dim: int) -> Critic:
     """The ``reinforce`` (Alg. 1) or ``ac`` (Alg. 2) critic over batches of m trajectories."""
+    gamma, rate = config.gamma, config.baseline_lr
+    lam, beta = config.critic_lambda, config.critic_lr
 
-    def returns(trajs: Trajectory) -> jax.Array:
-        return jax.vmap(returns_to_go, (0, None))(-trajs.penalty, gamma) * trajs.mask
-
-    if kind == "reinforce":
+    if config.critic == "reinforce":
 
         def reinforce(baseline: Baseline, trajs: Trajectory, strata: jax.Array):
             u, q = jax.vmap(critic_reinforce, (0, 0, None))(trajs, baseline.value[strata], gamma)
             for j in range(strata.shape[0]):
-                baseline = update_baseline(baseline, strata[j], q[j], trajs.mask[j], baseline_lr)
+                baseline = update_baseline(baseline, strata[j], q[j], trajs.mask[j], rate)
             return u, q, baseline
 
         return Critic(lambda: init_baseline(n_strata, horizon), reinforce)
@@ -129,6 +120,7 @@ def make_critic(
         for j in range(trajs.mask.shape[0]):
             u, w = critic_ac(w, jax.tree.map(lambda x, j=j: x[j], trajs), gamma, lam, beta)
             us.append(u)
-        return jnp.stack(us), returns(trajs), w
+        q = jax.vmap(returns_to_go, (0, None))(-trajs.penalty, gamma) * trajs.mask
+        return jnp.stack(us), q, w
 
     return Critic(lambda: jnp.zeros((dim,), jnp.float32), actor_critic)

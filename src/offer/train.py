@@ -76,16 +76,7 @@ def make_train(task: Task, config: Config) -> Trainer:
     envvars, policy = task.envvars, task.policy
     offer = config.algo == "offer"
     optimizer = optax.adam(config.proposal_lr, b1=config.proposal_b1, b2=config.proposal_b2)
-    critic = make_critic(
-        config.critic,
-        envvars.n_strata,
-        task.env.max_steps,
-        policy.dim,
-        config.gamma,
-        config.baseline_lr,
-        config.critic_lambda,
-        config.critic_lr,
-    )
+    critic = make_critic(config, envvars.n_strata, task.env.max_steps, policy.dim)
 
     def init(key: jax.Array) -> RunState:
         key, eval_key = jax.random.split(key)
@@ -106,10 +97,9 @@ def make_train(task: Task, config: Config) -> Trainer:
         """Alg. 4 (primary) and Alg. 5 (secondary) on a batch of m trajectories."""
         strata = jax.vmap(envvars.stratum_index)(trajs.z)
         u, q, critic_state = critic.advantages(state.critic, trajs, strata)
-        log_w = jax.vmap(envvars.log_p)(trajs.z) - jax.vmap(envvars.log_f, (None, 0))(
-            state.psi, trajs.z
-        )
-        w = importance_weight(log_w, 0.0) if offer else jnp.ones_like(log_w)
+        log_p = jax.vmap(envvars.log_p)(trajs.z)
+        log_f = jax.vmap(envvars.log_f, (None, 0))(state.psi, trajs.z)
+        w = importance_weight(log_p, log_f) if offer else jnp.ones_like(log_p)
         g_raw, h_raw = jax.vmap(gradient_and_hessian, (None, 0, 0, 0, None))(
             policy, trajs, u, q, config.gamma
         )
