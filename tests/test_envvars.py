@@ -96,3 +96,30 @@ def test_normal_proposal_log_f_gradient_strata_and_projection():
         jax.random.split(jax.random.PRNGKey(0), 20000), jnp.asarray([2.0, np.log(1.2)])
     )
     assert abs(float(z.mean()) - 2.0) < 4 * 1.2 / np.sqrt(20000)
+
+
+def test_normal_stratified_sampling_is_unbiased():
+    """Draws from p within each cell, combined with the cells' probabilities, give E_p[h(z)]."""
+    from math import erf, sqrt
+
+    from offer.envvars import Normal
+
+    ev = Normal("wall", 3.0, 0.6)
+    k = 2000
+    strata = jnp.repeat(jnp.arange(ev.n_strata), k)
+    keys = jax.random.split(jax.random.PRNGKey(3), strata.size)
+    z = np.asarray(jax.vmap(ev.stratum_sample)(keys, strata))[:, 0].reshape(ev.n_strata, k)
+    edges = np.concatenate([[-np.inf], ev._edges()[1:-1], [np.inf]])
+    assert np.all((z >= edges[:-1, None] - 1e-5) & (z <= edges[1:, None] + 1e-5))
+    p = ev.stratum_p()
+    for h, exact in (
+        (lambda x: x**2, 3.0**2 + 0.6**2),
+        (lambda x: (x < 1.5).astype(float), 0.5 * (1 + erf(-2.5 / sqrt(2)))),
+        (lambda x: np.exp(-x), np.exp(-3.0 + 0.6**2 / 2)),
+    ):
+        values = h(z.astype(np.float64))
+        estimate = (p * values.mean(axis=1)).sum()
+        se = np.sqrt((p**2 * values.var(axis=1, ddof=1) / k).sum())
+        # (1.5 is a cell edge, so the indicator is constant per cell, se = 0, and only rounding
+        # is left: hence the 1e-6 relative allowance)
+        assert abs(estimate - exact) < 4 * se + 1e-6 * abs(exact), (estimate, exact, se)

@@ -8,8 +8,9 @@ training. Two families share one interface (``log_p``, ``log_f``, ``grad_log_f``
 - ``BernoulliProduct``: independent Bernoulli variables; the proposal has one logit per
   variable, ``psi``. Its strata are every value of z, evaluated exactly.
 - ``Normal``: one continuous variable; the proposal is a Normal with ``psi = (mean, log std)``.
-  Its strata are equal-width cells over mean +- 6 std with their exact probabilities (midpoint
-  quadrature of the expected penalty).
+  Its strata are equal-width cells over mean +- 6 std (the tails beyond folded into the end
+  cells) with their exact probabilities; evaluation draws z from p conditioned on each cell
+  (``stratum_sample``), i.e. stratified Monte Carlo, unbiased for the expected penalty.
 
 Keeping f non-zero (the paper's assumption 1): the proposal's probabilities are confined to
 ``[q_min, 1 - q_min]`` by *projecting the logits* after every secondary step (``project``).
@@ -27,6 +28,7 @@ from dataclasses import dataclass
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.scipy.special import ndtr, ndtri
 
 
 def importance_weight(log_p: jax.Array, log_f: jax.Array) -> jax.Array:
@@ -126,6 +128,11 @@ class BernoulliProduct:
         """Confine the proposal's probabilities to [q_min, 1 - q_min] by clipping the logits."""
         bound = float(logit(1.0 - q_min))
         return jnp.clip(psi, -bound, bound)
+
+    def stratum_sample(self, key: jax.Array, s: jax.Array) -> jax.Array:
+        """z drawn from p given stratum s: for Bernoulli variables, the stratum's one value."""
+        del key
+        return jnp.asarray(self.strata())[s]
 
     def strata(self) -> np.ndarray:
         """Every value of z, shape (n_strata, size); row s has bit i of s as variable i."""
@@ -246,6 +253,20 @@ class Normal:
     def _edges(self) -> np.ndarray:
         lo, hi = self.mean - self.width * self.std, self.mean + self.width * self.std
         return np.linspace(lo, hi, self.cells + 1)
+
+    def stratum_sample(self, key: jax.Array, s: jax.Array) -> jax.Array:
+        """z ~ p conditioned on cell s (inverse CDF; the upper half via the survival function)."""
+        e = self._edges()
+        lo_edge = jnp.asarray(e[:-1], jnp.float32)[s]
+        hi_edge = jnp.asarray(e[1:], jnp.float32)[s]
+        a, b = (lo_edge - self.mean) / self.std, (hi_edge - self.mean) / self.std
+        a = jnp.where(s == 0, -jnp.inf, a)
+        b = jnp.where(s == self.cells - 1, jnp.inf, b)
+        u = jax.random.uniform(key)
+        below = ndtri(ndtr(a) + u * (ndtr(b) - ndtr(a)))
+        above = -ndtri(ndtr(-b) + u * (ndtr(-a) - ndtr(-b)))
+        x = jnp.where(a + b < 0, below, above)
+        return (self.mean + self.std * x)[None]
 
     def strata(self) -> np.ndarray:
         """Cell midpoints, shape (cells, 1)."""

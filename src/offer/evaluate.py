@@ -1,8 +1,10 @@
-"""Exact stratified evaluation on the original MDP: J = sum_z p(z) J(z) (DESIGN.md s.1).
+"""Stratified evaluation on the original MDP: J = sum_s p(s) J(s) (DESIGN.md s.1).
 
-Each stratum of z is evaluated with z fixed (``episodes`` episodes of the current stochastic
-policy) and the strata are combined with their true probabilities p(z). This gives the
-per-event curves for free and has far lower variance than sampling z from p.
+Each stratum s of z is evaluated with ``episodes`` episodes of the current stochastic policy and
+the strata are combined with their true probabilities p(s). For Bernoulli variables a stratum is
+one value of z, so the combination is exact; for a Normal variable a stratum is a cell and z is
+drawn from p within it (stratified Monte Carlo). This gives the per-event curves for free and has
+far lower variance than sampling z from p.
 """
 
 from __future__ import annotations
@@ -18,21 +20,20 @@ def evaluate_strata(keys: jax.Array, task: Task, theta: jax.Array, episodes: int
     """Mean total penalty per stratum of z for a batch of R runs: shape (R, n_strata).
 
     ``keys`` is (R,) and ``theta`` (R, ...); all R x n_strata x episodes episodes run as one
-    batch.
+    batch. Each episode's z is drawn from p within its stratum (``stratum_sample``), which for
+    Bernoulli variables is the stratum's single value.
     """
-    strata = jnp.asarray(task.envvars.strata())
-    runs, n_strata = keys.shape[0], strata.shape[0]
+    ev = task.envvars
+    runs, n_strata = keys.shape[0], ev.n_strata
     shape = (runs, n_strata, episodes)
     episode_keys = jax.vmap(lambda k: jax.random.split(k, n_strata * episodes))(keys)
-    z = jnp.broadcast_to(strata[None, :, None, :], (*shape, strata.shape[1]))
-    owner = jnp.broadcast_to(jnp.arange(runs)[:, None, None], shape)
-    trajs = rollout_batch(
-        episode_keys.reshape(-1, *keys.shape[1:]),
-        task,
-        theta,
-        z.reshape(-1, strata.shape[1]),
-        owner.reshape(-1),
+    z_keys = jax.vmap(lambda k: jax.random.split(jax.random.fold_in(k, 1), n_strata * episodes))(
+        keys
     )
+    stratum = jnp.broadcast_to(jnp.arange(n_strata)[None, :, None], shape).reshape(-1)
+    z = jax.vmap(ev.stratum_sample)(z_keys.reshape(-1, *keys.shape[1:]), stratum)
+    owner = jnp.broadcast_to(jnp.arange(runs)[:, None, None], shape).reshape(-1)
+    trajs = rollout_batch(episode_keys.reshape(-1, *keys.shape[1:]), task, theta, z, owner)
     return jnp.sum(trajs.penalty, axis=1).reshape(shape).mean(axis=2)
 
 
