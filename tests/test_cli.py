@@ -139,4 +139,27 @@ def test_reproduce_quick_writes_every_file_of_the_report(tmp_path, capsys):
     assert report.count("| offer |") == 5 and report.count("| pg |") == 5
     assert "Total wall time" in report
     assert main(["reproduce", "--quick", "--out", str(out)]) == 2
-    assert "is not empty" in capsys.readouterr().err
+    assert "already holds a report" in capsys.readouterr().err
+
+
+def test_unusable_output_directory_is_refused_before_training(tmp_path, capsys):
+    blocker = tmp_path / "file"
+    blocker.write_text("not a directory")
+    assert main(["run", "mountain-car-aliased", *FAST, "--out", str(blocker / "sub")]) == 2
+    err = capsys.readouterr().err
+    assert len(err.strip().splitlines()) == 1 and "error" in err
+
+
+def test_reproduce_force_replaces_only_its_own_files(tmp_path):
+    from offer.report import reproduce
+
+    out = tmp_path / "report"
+    (out / "panel-a").mkdir(parents=True)
+    (out / "panel-a" / "curves.csv").write_text("old")
+    (out / "panel-b.png").write_text("old")
+    (out / "notes.txt").write_text("mine")
+    with pytest.raises(FileExistsError, match="already holds a report"):
+        reproduce(out, panels=())
+    reproduce(out, force=True, panels=())
+    assert not (out / "panel-a").exists() and not (out / "panel-b.png").exists()
+    assert (out / "notes.txt").read_text() == "mine" and (out / "report.md").exists()

@@ -32,6 +32,7 @@ def _to_reference(traj, j):
             {"algo": "pg", "alpha_schedule": "robbins-monro", "alpha_tau": 3.0},
         ),
         ("mountain-car-unaliased", {"algo": "offer", "critic": "ac", "batch_size": 2}),
+        ("mountain-car-unaliased", {"algo": "offer", "damping": 0.0}),
         (
             "mountain-car-aliased",
             {"algo": "pg", "critic": "ac", "gamma": 0.95, "critic_lambda": 0.5},
@@ -55,6 +56,7 @@ def test_updates_equal_reference(task_name, changes):
         trajs = batch_rollout(keys, task, state.theta, z)
         ref = reference.learn(ref, task, config, [_to_reference(trajs, j) for j in range(m)])
         state = learn(state, trajs)
+        assert np.all(np.isfinite(state.theta))  # never-visited features step by 0, not 0/0
         scale = np.abs(ref.theta).max()
         np.testing.assert_allclose(state.theta, ref.theta, rtol=2e-4, atol=2e-5 * scale)
         np.testing.assert_allclose(

@@ -2,13 +2,11 @@
 
 import dataclasses
 
-import jax.numpy as jnp
 import numpy as np
 import pytest
 
 import offer
 from offer.envs import MountainCar, MountainCarParams
-from offer.evaluate import combine_strata
 
 SMALL = offer.Config(episodes=40, eval_every=20, eval_episodes=4)
 
@@ -39,11 +37,6 @@ def test_curves_shapes_and_pg_keeps_f_equal_p(short_task):
     assert np.all(curves.env_steps[:, 0] == 0)
     assert np.all(np.diff(curves.env_steps, axis=1) >= 20)  # at least a step per episode
     assert np.all(np.diff(curves.env_steps, axis=1) <= 20 * 100)
-    np.testing.assert_allclose(
-        curves.penalty,
-        np.asarray(combine_strata(short_task, jnp.asarray(curves.penalty_strata))),
-        rtol=1e-6,
-    )
     # the combined value is the p-weighted mean of the strata
     np.testing.assert_allclose(
         curves.penalty,

@@ -132,7 +132,7 @@ def run_benchmark(
 ) -> dict[str, Any]:
     """The whole benchmark: OFFER at each runs value, then both peers; returns the table."""
     task = make(TASK)
-    config = Config(episodes=episodes, eval_every=min(episodes, Config().eval_every))
+    config = Config(episodes=episodes, eval_every=min(episodes, Config().eval_every)).validated()
     rows = []
     for r in runs:
         rows.append(bench_offer(task, config, r))

@@ -12,7 +12,7 @@ from typing import Any
 
 from offer.config import ALGOS, Config, ConfigError
 from offer.plots import plot_results
-from offer.results import ResultsExistError, check_writable, save_results
+from offer.results import check_writable, save_results
 from offer.tasks import Task, make, tasks
 from offer.train import train
 
@@ -92,12 +92,12 @@ def _configs(task: Task, args: argparse.Namespace) -> list[Config]:
         raise UsageError(f"--algo lists an algorithm twice: {args.algo}")
     if args.runs < 1:
         raise UsageError(f"--runs must be >= 1, got {args.runs}")
-    changes: dict[str, Any] = {**task.defaults, **_parse_assignments(args.set, "--set")}
+    changes: dict[str, Any] = _parse_assignments(args.set, "--set")
     for flag in ("episodes", "eval_every", "eval_episodes"):
         if getattr(args, flag) is not None:
             changes[flag] = getattr(args, flag)
     try:
-        base = Config().replace(**changes)
+        base = task.defaults.replace(**changes)
         return [base.replace(algo=a) for a in algos]
     except ConfigError as err:
         raise UsageError(str(err)) from None
@@ -108,6 +108,7 @@ def run_experiment(
 ) -> dict[str, Any]:
     """Train every config, save the results and the figure; return the summary."""
     check_writable(out, force)
+    out.mkdir(parents=True, exist_ok=True)  # fail now, not after training, if it cannot be made
     all_curves, timings = [], {}
     for config in configs:
         start = time.perf_counter()
@@ -161,9 +162,7 @@ def _cmd_tasks(args: argparse.Namespace) -> None:
 def _cmd_demo(args: argparse.Namespace) -> None:
     out = Path(args.out) if args.out else _fresh_dir(Path("offer-demo"))
     task = make(DEMO["task"])
-    base = Config().replace(
-        **task.defaults, episodes=DEMO["episodes"], eval_every=DEMO["eval_every"]
-    )
+    base = task.defaults.replace(episodes=DEMO["episodes"], eval_every=DEMO["eval_every"])
     print(f"demo: OFFER vs PG on {task.name}, {DEMO['runs']} runs x {DEMO['episodes']} episodes")
     run_experiment(task, [base.replace(algo=a) for a in ALGOS], DEMO["runs"], 0, out, force=False)
 
@@ -276,7 +275,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         args = build_parser().parse_args(argv)
         args.func(args)
-    except (UsageError, ConfigError, ResultsExistError, FileNotFoundError) as err:
+    except (UsageError, ConfigError, OSError) as err:  # OSError covers ResultsExistError
         print(f"offer: error: {err}", file=sys.stderr)
         return 2
     return 0

@@ -19,6 +19,9 @@ class ConfigError(ValueError):
 class Config:
     """Everything a run of Alg. 3 needs besides the task; see README for each field.
 
+    ``episodes`` counts iterations of Alg. 3 per run; each samples ``batch_size`` episodes (m),
+    so with m > 1 a run trains on episodes x m episodes (the paper's m = 1 is the default).
+
     Defaults were chosen on mountain car (8 runs x 10,000 episodes, seed 1, both tasks): a
     constant alpha of 0.05 beat 0.03, 0.1, 0.15, 0.3, 1.0 and a Robbins-Monro decay from 0.1 on
     OFFER's combined penalty and PG's normal-event penalty. The proposal starts at 0.5, not p

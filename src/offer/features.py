@@ -39,11 +39,6 @@ class TileCoding:
         """Total number of features."""
         return self.copies * self.tilings * self.cells_per_tiling
 
-    @property
-    def active(self) -> int:
-        """Number of active features per observation (one per tiling)."""
-        return self.tilings
-
     def __call__(self, obs: jax.Array) -> tuple[jax.Array, jax.Array]:
         """Indices (int32[tilings]) and values (float32[tilings]) of the active tiles."""
         n = len(self.low)

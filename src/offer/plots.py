@@ -40,6 +40,7 @@ def plot_results(out: str | Path, figure: str | Path | None = None) -> Path:
     algos = list(dict.fromkeys(curves["algo"]))
     strata = [c[len("penalty_") :] for c in curves if c.startswith("penalty_")]
     qs = [c for c in curves if c.startswith("q_")]
+    probabilities = res["config"]["envvars"]["family"] == "bernoulli"
     fig, (ax_j, ax_q) = plt.subplots(1, 2, figsize=(12, 4.5), width_ratios=(2, 1))
     for algo in algos:
         colour, label = COLOURS.get(algo), LABELS.get(algo, algo)
@@ -67,7 +68,7 @@ def plot_results(out: str | Path, figure: str | Path | None = None) -> Path:
                 mean,
                 linestyle=(("-",) + STYLES)[i % 6],
                 color=colour,
-                label=f"{label}: P({column[2:]})",
+                label=f"{label}: P({column[2:]})" if probabilities else f"{label}: {column[2:]}",
             )
             ax_q.fill_between(steps, mean - se, mean + se, color=colour, alpha=0.15, linewidth=0)
     runs = np.unique(curves["run"]).size
@@ -80,10 +81,11 @@ def plot_results(out: str | Path, figure: str | Path | None = None) -> Path:
     ax_j.legend(fontsize=7, ncol=2)
     ax_q.set(
         xlabel="environment steps (per run)",
-        ylabel="proposal probability",
-        ylim=(0, 1),
+        ylabel="proposal probability" if probabilities else "proposal parameter",
         title="learned proposal f_psi",
     )
+    if probabilities:
+        ax_q.set_ylim(0, 1)
     ax_q.legend(fontsize=7)
     fig.tight_layout()
     path = Path(figure) if figure is not None else out / "figure.png"

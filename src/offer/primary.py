@@ -53,7 +53,13 @@ def step_size(alpha: float, schedule: str, tau: float, power: float, i: jax.Arra
 def diag_newton_step(
     state: PrimaryState, g: jax.Array, h: jax.Array, alpha_i: jax.Array, damping: float
 ) -> tuple[PrimaryState, jax.Array]:
-    """Alg. 4 lines 9-11: H_M <- ((i-1)/i) H_M + H/i; return alpha_i g / (H_M + damping)."""
+    """Alg. 4 lines 9-11: H_M <- ((i-1)/i) H_M + H/i; return alpha_i g / (H_M + damping).
+
+    Entries with H_M = 0 (features never visited, where g = 0 too) get a zero step, so no
+    0/0 arises even with ``damping = 0``.
+    """
     i = state.i + 1
     h_mean = state.h_mean + (h - state.h_mean) / i.astype(jnp.float32)
-    return PrimaryState(h_mean, i), alpha_i * g / (h_mean + damping)
+    visited = h_mean > 0
+    step = alpha_i * g / jnp.where(visited, h_mean + damping, 1.0)
+    return PrimaryState(h_mean, i), jnp.where(visited, step, 0.0)

@@ -220,7 +220,9 @@ def learn(
         alpha_i = config.alpha * (config.alpha_tau / (config.alpha_tau + state.i - 1)) ** (
             config.alpha_power
         )
-    state.theta = state.theta + alpha_i * g / (state.h_mean + config.damping)
+    visited = state.h_mean > 0
+    step = alpha_i * g / np.where(visited, state.h_mean + config.damping, 1.0)
+    state.theta = state.theta + np.where(visited, step, 0.0)
     if config.algo == "offer":
         grad = trace_grad / m
         b1, b2 = config.proposal_b1, config.proposal_b2

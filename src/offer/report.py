@@ -12,12 +12,10 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 
 from offer.bench import machine
-from offer.config import Config
 from offer.plots import plot_results
 from offer.results import ResultsExistError, save_results
 from offer.tasks import Task, make
@@ -231,13 +229,19 @@ def reproduce(
 ) -> Path:
     """Run every panel, write ``<out>/panel-<x>/`` results, ``panel-<x>.png`` and report.md."""
     out = Path(out)
-    if out.exists() and any(out.iterdir()):
-        if not force:
-            raise ResultsExistError(
-                f"report directory {out} is not empty; choose another --out "
-                "or pass --force to overwrite"
-            )
-        shutil.rmtree(out)
+    if out.exists() and not out.is_dir():
+        raise ResultsExistError(f"report path {out} exists and is not a directory")
+    ours = [out / "report.md"] + [
+        out / f"panel-{p.letter}{ext}" for p in PANELS for ext in ("", ".png")
+    ]
+    held = [path for path in ours if path.exists()]
+    if held and not force:
+        raise ResultsExistError(
+            f"report directory {out} already holds a report ({held[0].name}, ...); "
+            "choose another --out or pass --force"
+        )
+    for path in held:  # --force replaces the report's own files, nothing else
+        shutil.rmtree(path) if path.is_dir() else path.unlink()
     out.mkdir(parents=True, exist_ok=True)
     runs = QUICK["runs"] if quick else 48
     lines = [
@@ -251,10 +255,8 @@ def reproduce(
     total_start = time.perf_counter()
     for panel in panels:
         task = make(panel.task)
-        changes: dict[str, Any] = {**task.defaults}
-        if quick:
-            changes.update({k: v for k, v in QUICK.items() if k != "runs"})
-        base = Config().replace(**changes)
+        quick_changes = {k: v for k, v in QUICK.items() if k != "runs"} if quick else {}
+        base = task.defaults.replace(**quick_changes)
         curves, timings = {}, {}
         for algo in ("offer", "pg"):
             config = base.replace(algo=algo)

@@ -5,12 +5,12 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 from typing import Any
 
-from offer.config import ConfigError
+from offer.config import Config, ConfigError
 from offer.envs import MountainCar
 from offer.envs.robot_arm import RobotArm, RobotArmParams
 from offer.envvars import BernoulliProduct, Normal
 from offer.features import ModulatedTileCoding, TileCoding
-from offer.policies import LinearGaussian, LinearSoftmax
+from offer.policies import LinearGaussian, LinearSoftmax, Policy
 
 
 @dataclass(frozen=True, eq=False)
@@ -20,9 +20,9 @@ class Task:
     name: str
     env: Any
     envvars: BernoulliProduct | Normal
-    features: TileCoding
-    policy: LinearSoftmax
-    defaults: dict[str, Any] = field(default_factory=dict)
+    features: TileCoding | ModulatedTileCoding
+    policy: Policy
+    defaults: Config = field(default_factory=Config)
     description: str = ""
 
     def with_p(self, **p: float) -> Task:
@@ -47,7 +47,6 @@ def _mountain_car(aliased: bool) -> Task:
         envvars=BernoulliProduct(("rare",), (0.01,), stratum_labels=("normal", "rare")),
         features=features,
         policy=LinearSoftmax(features.dim, 3),
-        defaults={},
         description=f"Figure 1{'b' if aliased else 'a'}: mountain car, P(rare)=0.01, {how}",
     )
 

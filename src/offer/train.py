@@ -167,7 +167,7 @@ class Curves:
     """Evaluation curves of one algorithm over runs: arrays are (runs, points[, ...])."""
 
     algo: str
-    episode: np.ndarray  # (points,) episodes of training per run before each evaluation
+    episode: np.ndarray  # (points,) iterations of Alg. 3 per run (episodes when m = 1) so far
     env_steps: np.ndarray  # (runs, points) environment steps used for training so far
     penalty: np.ndarray  # (runs, points) expected penalty on the original MDP
     penalty_strata: np.ndarray  # (runs, points, n_strata)

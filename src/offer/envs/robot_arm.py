@@ -10,10 +10,12 @@ kinematics in JAX. Our choices, where the paper is silent:
 - The penalty each step is the distance from the end effector to the target (0.9, 0.4); an
   episode lasts ``max_steps`` = 30 steps.
 - The wall is the half-plane x >= wall. Touching it (any joint or the end effector at x >= wall,
-  checked at ``substeps`` poses interpolated along each step so that a fast swing cannot pass
-  through it) costs ``wall_penalty`` = 2000 and ends the episode. A far wall (x = 3.0) is out of
-  reach. A near wall (x = 1.2) is left of where the straight arm sweeps on the direct way up to
-  the target (radius 1.5), so reaching the target needs a folded posture first.
+  checked at ``substeps`` = 4 poses interpolated along each step, so that a fast swing does not
+  pass through it unnoticed; between those poses a shoulder swing of 0.94 rad can still cross by
+  about a centimetre undetected) costs ``wall_penalty`` = 2000 and ends the episode. A far
+  wall (x = 3.0) is out of reach. A near wall (x = 1.2) is left of where the straight arm
+  sweeps on the direct way up to the target (radius 1.5), so reaching the target needs a folded
+  posture first.
 - ``wall_from``: ``"flag"`` (z[0] = 1 means near) for the Bernoulli task, ``"position"`` (z[0]
   is the wall's x itself) for the continuous task.
 
