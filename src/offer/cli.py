@@ -11,10 +11,9 @@ from pathlib import Path
 from typing import Any
 
 from offer.config import ALGOS, Config, ConfigError
+from offer.experiment import train_and_save
 from offer.plots import plot_results
-from offer.results import check_writable, save_results
 from offer.tasks import Task, make, tasks
-from offer.train import train
 
 DEMO = {"task": "mountain-car-unaliased", "runs": 48, "episodes": 3000, "eval_every": 250}
 
@@ -106,24 +105,8 @@ def _configs(task: Task, args: argparse.Namespace) -> list[Config]:
 def run_experiment(
     task: Task, configs: list[Config], runs: int, seed: int, out: Path, force: bool
 ) -> dict[str, Any]:
-    """Train every config, save the results and the figure; return the summary."""
-    check_writable(out, force)
-    out.mkdir(parents=True, exist_ok=True)  # fail now, not after training, if it cannot be made
-    all_curves, timings = [], {}
-    for config in configs:
-        start = time.perf_counter()
-        progress = Progress(f"{task.name} {config.algo}", config.episodes)
-        all_curves.append(train(task, config, runs=runs, seed=seed, progress=progress))
-        timings[config.algo] = round(time.perf_counter() - start, 2)
-    resolved = {
-        "runs": runs,
-        "seed": seed,
-        "configs": [c.to_dict() for c in configs],
-        "envvars": task.envvars.describe(),
-        "wall_time_s": timings,
-    }
-    save_results(out, task, resolved, all_curves, force=force)
-    plot_results(out)
+    """Train every config, save the results and the figure; print and return the summary."""
+    _, timings = train_and_save(task, configs, runs, seed, out, force, progress=Progress)
     summary = json.loads((out / "summary.json").read_text())
     for algo, s in summary.items():
         parts = [

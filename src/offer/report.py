@@ -16,10 +16,10 @@ from pathlib import Path
 import numpy as np
 
 from offer.bench import machine
-from offer.plots import plot_results
-from offer.results import ResultsExistError, save_results
+from offer.experiment import train_and_save
+from offer.results import ResultsExistError
 from offer.tasks import Task, make
-from offer.train import Curves, train
+from offer.train import Curves
 
 Claim = tuple[str, str, bool]  # (the paper's claim and our test, our figures, holds)
 
@@ -257,31 +257,18 @@ def reproduce(
         task = make(panel.task)
         quick_changes = {k: v for k, v in QUICK.items() if k != "runs"} if quick else {}
         base = task.defaults.replace(**quick_changes)
-        curves, timings = {}, {}
-        for algo in ("offer", "pg"):
-            config = base.replace(algo=algo)
-            start = time.perf_counter()
-            progress = (
-                progress_factory(f"{panel.letter}) {task.name} {algo}", config.episodes)
-                if progress_factory
-                else None
-            )
-            curves[algo] = train(task, config, runs=runs, seed=seed, progress=progress)
-            timings[algo] = time.perf_counter() - start
         panel_dir = out / f"panel-{panel.letter}"
-        save_results(
-            panel_dir,
+        configs = [base.replace(algo=a) for a in ("offer", "pg")]
+        curves, timings = train_and_save(
             task,
-            {
-                "runs": runs,
-                "seed": seed,
-                "configs": [base.replace(algo=a).to_dict() for a in curves],
-                "envvars": task.envvars.describe(),
-                "wall_time_s": timings,
-            },
-            list(curves.values()),
+            configs,
+            runs,
+            seed,
+            panel_dir,
+            progress=progress_factory,
+            label=f"{panel.letter}) ",
         )
-        shutil.copyfile(plot_results(panel_dir), out / f"panel-{panel.letter}.png")
+        shutil.copyfile(panel_dir / "figure.png", out / f"panel-{panel.letter}.png")
         steps = sum(int(c.env_steps[:, -1].sum()) for c in curves.values())
         lines += [
             f"## ({panel.letter}) {panel.title} — `{task.name}`",
