@@ -113,7 +113,8 @@ def test_config_json_is_fully_resolved(tmp_path):
     config = json.loads((out / "config.json").read_text())
     (resolved,) = config["configs"]
     assert resolved["alpha"] == 0.05 and resolved["episodes"] == 20
-    assert config["envvars"]["p"] == [0.02] and config["task"] == "mountain-car-aliased"
+    assert config["envvars"]["variables"]["rare"]["p"] == 0.02
+    assert config["task"] == "mountain-car-aliased"
 
 
 @pytest.mark.slow

@@ -1,13 +1,17 @@
-"""Bernoulli environment variables: log f, its gradient, weights, strata, projection."""
+"""Environment-variable families and their product: log f, gradients, weights, strata."""
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from offer.envvars import BernoulliProduct, importance_weight
+from offer.envvars import Bernoulli, Normal, Product, importance_weight
 
-EV = BernoulliProduct(("a", "b", "c"), (0.01, 0.3, 0.9))
+EV = Product(a=Bernoulli(0.01), b=Bernoulli(0.3), c=Bernoulli(0.9))
+
+
+def _psi(q):
+    return jnp.asarray(np.log(q) - np.log1p(-np.asarray(q)), jnp.float32)
 
 
 def test_grad_log_f_equals_autodiff():
@@ -21,12 +25,12 @@ def test_grad_log_f_equals_autodiff():
 def test_log_probs_and_importance_weight():
     z = jnp.array([1.0, 0.0, 1.0])
     q = np.array([0.5, 0.2, 0.6])
-    psi = EV.psi_from_probs(tuple(q))
+    psi = _psi(q)
     np.testing.assert_allclose(np.exp(EV.log_p(z)), 0.01 * 0.7 * 0.9, rtol=1e-5)
     np.testing.assert_allclose(np.exp(EV.log_f(psi, z)), 0.5 * 0.8 * 0.6, rtol=1e-5)
     w = importance_weight(EV.log_p(z), EV.log_f(psi, z))
     np.testing.assert_allclose(w, (0.01 * 0.7 * 0.9) / (0.5 * 0.8 * 0.6), rtol=1e-5)
-    np.testing.assert_allclose(EV.probs(EV.psi_true()), EV.p, rtol=1e-5)
+    np.testing.assert_allclose(EV.report(EV.psi_true()), [0.01, 0.3, 0.9], rtol=1e-5)
 
 
 def test_strata_enumerate_every_z_with_p_summing_to_one():
@@ -41,7 +45,7 @@ def test_strata_enumerate_every_z_with_p_summing_to_one():
 
 
 def test_sample_frequencies(key):
-    psi = EV.psi_from_probs((0.2, 0.5, 0.95))
+    psi = _psi(np.array([0.2, 0.5, 0.95]))
     z = jax.vmap(EV.sample_f, (0, None))(jax.random.split(key, 20000), psi)
     q = np.array([0.2, 0.5, 0.95])
     se = np.sqrt(q * (1 - q) / 20000)
@@ -49,13 +53,13 @@ def test_sample_frequencies(key):
 
 
 def test_project_confines_probabilities():
-    q = EV.probs(EV.project(jnp.array([-50.0, 0.3, 50.0]), 0.01))
+    q = EV.report(EV.project(jnp.array([-50.0, 0.3, 50.0]), 0.01))
     np.testing.assert_allclose(q, [0.01, float(jax.nn.sigmoid(0.3)), 0.99], rtol=1e-4)
 
 
 def test_bad_probabilities_are_refused():
     with pytest.raises(ValueError, match="outside \\[0, 1\\]"):
-        BernoulliProduct(("rare",), (1.5,))
+        Bernoulli(1.5)
     with pytest.raises(ValueError, match="outside \\[0, 1\\]"):
         EV.with_p(b=-0.1)
     with pytest.raises(ValueError, match="unknown environment variable"):
@@ -63,9 +67,7 @@ def test_bad_probabilities_are_refused():
 
 
 def test_normal_proposal_log_f_gradient_strata_and_projection():
-    from offer.envvars import Normal
-
-    ev = Normal("wall", 3.0, 0.6)
+    ev = Product(wall=Normal(3.0, 0.6))
     rng = np.random.default_rng(0)
     for _ in range(5):
         psi = jnp.asarray([rng.normal(2.5, 0.5), np.log(rng.uniform(0.6, 2.0))], jnp.float32)
@@ -102,14 +104,12 @@ def test_normal_stratified_sampling_is_unbiased():
     """Draws from p within each cell, combined with the cells' probabilities, give E_p[h(z)]."""
     from math import erf, sqrt
 
-    from offer.envvars import Normal
-
-    ev = Normal("wall", 3.0, 0.6)
+    ev = Product(wall=Normal(3.0, 0.6))
     k = 2000
     strata = jnp.repeat(jnp.arange(ev.n_strata), k)
     keys = jax.random.split(jax.random.PRNGKey(3), strata.size)
     z = np.asarray(jax.vmap(ev.stratum_sample)(keys, strata))[:, 0].reshape(ev.n_strata, k)
-    edges = np.concatenate([[-np.inf], ev._edges()[1:-1], [np.inf]])
+    edges = np.concatenate([[-np.inf], ev.members["wall"].edges()[1:-1], [np.inf]])
     assert np.all((z >= edges[:-1, None] - 1e-5) & (z <= edges[1:, None] + 1e-5))
     p = ev.stratum_p()
     for h, exact in (

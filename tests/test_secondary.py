@@ -11,16 +11,16 @@ import numpy as np
 import optax
 import pytest
 
-from offer.envvars import BernoulliProduct, importance_weight
+from offer.envvars import Bernoulli, Product, importance_weight
 from offer.secondary import secondary_optimisation, trace_cov_grad
 
-EV = BernoulliProduct(("rare",), (0.01,))
+EV = Product(rare=Bernoulli(0.01))
 SEEDS = 32
 
 
 def _run(key, init, ratio, learning_rate, steps, q_min=1e-3):
     opt = optax.adam(learning_rate)
-    psi = EV.psi_from_probs(init)
+    psi = jnp.asarray([np.log(init) - np.log1p(-init)], jnp.float32)
 
     def body(carry, k):
         psi, state = carry
@@ -30,7 +30,7 @@ def _run(key, init, ratio, learning_rate, steps, q_min=1e-3):
         w = importance_weight(EV.log_p(z), EV.log_f(psi, z))
         grad = trace_cov_grad(w[None], jnp.sum(g**2)[None], EV.grad_log_f(psi, z)[None])
         psi, state = secondary_optimisation(opt, state, psi, grad, EV, q_min)
-        return (psi, state), EV.probs(psi)[0]
+        return (psi, state), EV.report(psi)[0]
 
     _, q = jax.lax.scan(body, (psi, opt.init(psi)), jax.random.split(key, steps))
     return q

@@ -58,7 +58,7 @@ def test_weighted_gradient_is_unbiased(aliased):
     exact_var = sum(p**2 * np.asarray(g).var(0) / N for p, g in zip(p_z, per_stratum, strict=True))
 
     # sampling z from a proposal far from p, with and without the weights
-    psi = ev.psi_from_probs(0.5)
+    psi = ev.psi_init(0.5, 1e-3)
     keys = jax.random.split(jax.random.PRNGKey(1), 2 * N)
     z = jax.vmap(ev.sample_f, (0, None))(jax.random.split(jax.random.PRNGKey(2), 2 * N), psi)
     g = np.asarray(grad(keys, z))

@@ -1,13 +1,18 @@
 """Stratified evaluation on the original MDP: J = sum_s p(s) J(s) (DESIGN.md s.1).
 
 Each stratum s of z is evaluated with ``episodes`` episodes of the current stochastic policy and
-the strata are combined with their true probabilities p(s). For Bernoulli variables a stratum is
-one value of z, so the combination is exact; for a Normal variable a stratum is a cell and z is
-drawn from p within it (stratified Monte Carlo). This gives the per-event curves for free and has
-far lower variance than sampling z from p.
+the strata are combined with their true probabilities p(s). For discrete variables a stratum is
+one value of z, so the combination is exact; where continuous variables are present a stratum
+holds cells and z is drawn from p within it (stratified Monte Carlo). Both give the per-event
+curves for free and have far lower variance than sampling z from p. Beyond
+``envvars.MAX_STRATA`` strata the product has a single stratum and z is drawn from p (plain
+Monte Carlo). Either way the estimate's own standard error is
+sqrt(sum_s p(s)^2 var_s / episodes), reported next to the spread over runs.
 """
 
 from __future__ import annotations
+
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -16,12 +21,18 @@ from offer.rollout import rollout_batch
 from offer.tasks import Task
 
 
-def evaluate_strata(keys: jax.Array, task: Task, theta: jax.Array, episodes: int) -> jax.Array:
-    """Mean total penalty per stratum of z for a batch of R runs: shape (R, n_strata).
+class StrataEstimate(NamedTuple):
+    """Mean total penalty per stratum and the variance of one episode's total, (R, n_strata)."""
+
+    mean: jax.Array
+    var: jax.Array
+
+
+def evaluate_strata(keys: jax.Array, task: Task, theta: jax.Array, episodes: int) -> StrataEstimate:
+    """Mean (and per-episode variance of) total penalty per stratum for a batch of R runs.
 
     ``keys`` is (R,) and ``theta`` (R, ...); all R x n_strata x episodes episodes run as one
-    batch. Each episode's z is drawn from p within its stratum (``stratum_sample``), which for
-    Bernoulli variables is the stratum's single value.
+    batch. Each episode's z is drawn from p within its stratum (``stratum_sample``).
     """
     ev = task.envvars
     runs, n_strata = keys.shape[0], ev.n_strata
@@ -34,9 +45,17 @@ def evaluate_strata(keys: jax.Array, task: Task, theta: jax.Array, episodes: int
     z = jax.vmap(ev.stratum_sample)(z_keys.reshape(-1, *keys.shape[1:]), stratum)
     owner = jnp.broadcast_to(jnp.arange(runs)[:, None, None], shape).reshape(-1)
     trajs = rollout_batch(episode_keys.reshape(-1, *keys.shape[1:]), task, theta, z, owner)
-    return jnp.sum(trajs.penalty, axis=1).reshape(shape).mean(axis=2)
+    totals = jnp.sum(trajs.penalty, axis=1).reshape(shape)
+    var = jnp.var(totals, axis=2, ddof=1) if episodes > 1 else jnp.full(shape[:2], jnp.nan)
+    return StrataEstimate(totals.mean(axis=2), var)
 
 
 def combine_strata(task: Task, penalty_strata: jax.Array) -> jax.Array:
     """The expected penalty on the original MDP, sum_z p(z) J(z), over the last axis."""
     return penalty_strata @ jnp.asarray(task.envvars.stratum_p(), jnp.float32)
+
+
+def combined_se(task: Task, var: jax.Array, episodes: int) -> jax.Array:
+    """Standard error of ``combine_strata``'s estimate: sqrt(sum_s p(s)^2 var_s / episodes)."""
+    p = jnp.asarray(task.envvars.stratum_p(), jnp.float32)
+    return jnp.sqrt(var @ p**2 / episodes)

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from offer.config import Config
+from offer.envvars import Bernoulli
 from offer.tasks import Task
 
 
@@ -134,7 +135,7 @@ def init_state(task: Task, config: Config) -> ReferenceState:
     q = (
         np.full(task.envvars.size, config.proposal_init)
         if config.algo == "offer"
-        else np.asarray(task.envvars.p, np.float64)
+        else _flag_p(task)
     )
     psi = np.log(q) - np.log1p(-q)
     if config.algo == "offer":
@@ -156,6 +157,14 @@ def init_state(task: Task, config: Config) -> ReferenceState:
     )
 
 
+def _flag_p(task: Task) -> np.ndarray:
+    """True probabilities of a task whose environment variables are all flags."""
+    members = task.envvars.members.values()
+    if not all(isinstance(m, Bernoulli) for m in members):
+        raise ValueError("the NumPy reference handles Bernoulli environment variables only")
+    return np.array([m.p for m in members], np.float64)
+
+
 def _bernoulli_prob(q: np.ndarray, z: np.ndarray) -> float:
     """Product over variables of q^z (1-q)^(1-z)."""
     return float(np.prod([qi if zi else 1 - qi for qi, zi in zip(q, z, strict=True)]))
@@ -167,7 +176,7 @@ def learn(
     """Alg. 4 then Alg. 5 (and the baseline update) on a batch of trajectories, with loops."""
     d, n_actions = state.theta.shape
     gamma = config.gamma
-    p = np.asarray(task.envvars.p, np.float64)
+    p = _flag_p(task)
     q_prop = 1 / (1 + np.exp(-state.psi))
     g_sum, h_sum = np.zeros((d, n_actions)), np.zeros((d, n_actions))
     trace_grad = np.zeros_like(state.psi)

@@ -57,6 +57,7 @@ def curve_rows(task: Task, curves: Curves) -> list[dict[str, Any]]:
                 "episode": int(episode),
                 "env_steps": int(curves.env_steps[run, point]),
                 "penalty": float(curves.penalty[run, point]),
+                "eval_se": float(curves.eval_se[run, point]),
             }
             for s, label in enumerate(strata):
                 row[f"penalty_{label}"] = float(curves.penalty_strata[run, point, s])
@@ -67,7 +68,11 @@ def curve_rows(task: Task, curves: Curves) -> list[dict[str, Any]]:
 
 
 def summarise(task: Task, curves: Curves) -> dict[str, Any]:
-    """Final combined and per-stratum penalties (mean and standard error over runs), final q."""
+    """Final combined and per-stratum penalties (mean and standard error over runs), final q.
+
+    ``penalty.eval_se`` is the part of the combined mean's uncertainty that comes from the
+    evaluation episodes alone: sqrt(sum_r eval_se_r^2) / runs.
+    """
     runs = curves.penalty.shape[0]
 
     def mean_se(x: np.ndarray) -> dict[str, float]:
@@ -78,7 +83,10 @@ def summarise(task: Task, curves: Curves) -> dict[str, Any]:
         "runs": runs,
         "episodes": int(curves.episode[-1]),
         "env_steps": mean_se(curves.env_steps[:, -1]),
-        "penalty": mean_se(curves.penalty[:, -1]),
+        "penalty": {
+            **mean_se(curves.penalty[:, -1]),
+            "eval_se": float(np.sqrt(np.sum(curves.eval_se[:, -1] ** 2)) / runs),
+        },
     }
     for s, label in enumerate(task.envvars.stratum_names()):
         out[f"penalty_{label}"] = mean_se(curves.penalty_strata[:, -1, s])

@@ -12,7 +12,7 @@ import jax
 import jax.numpy as jnp
 import optax
 
-from offer.envvars import BernoulliProduct, Normal
+from offer.envvars import Product
 
 
 def trace_cov_grad(w: jax.Array, g_sqnorm: jax.Array, grad_log_f: jax.Array) -> jax.Array:
@@ -25,7 +25,7 @@ def secondary_optimisation(
     opt_state: optax.OptState,
     psi: jax.Array,
     grad: jax.Array,
-    envvars: BernoulliProduct | Normal,
+    envvars: Product,
     q_min: float,
 ) -> tuple[jax.Array, optax.OptState]:
     """Alg. 5 lines 4-11 then Alg. 3 line 7: one Adam descent step, projected onto f >= q_min."""

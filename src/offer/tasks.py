@@ -8,7 +8,7 @@ from typing import Any
 from offer.config import Config, ConfigError
 from offer.envs import MountainCar
 from offer.envs.robot_arm import RobotArm, RobotArmParams
-from offer.envvars import BernoulliProduct, Normal
+from offer.envvars import Bernoulli, Normal, Product
 from offer.features import ModulatedTileCoding, TileCoding
 from offer.policies import LinearGaussian, LinearSoftmax, Policy
 
@@ -19,7 +19,7 @@ class Task:
 
     name: str
     env: Any
-    envvars: BernoulliProduct | Normal
+    envvars: Product
     features: TileCoding | ModulatedTileCoding
     policy: Policy
     defaults: Config = field(default_factory=Config)
@@ -44,7 +44,7 @@ def _mountain_car(aliased: bool) -> Task:
     return Task(
         name=name,
         env=MountainCar(observe_event=not aliased),
-        envvars=BernoulliProduct(("rare",), (0.01,), stratum_labels=("normal", "rare")),
+        envvars=Product(rare=Bernoulli(0.01, labels=("normal", "rare"))),
         features=features,
         policy=LinearSoftmax(features.dim, 3),
         description=f"Figure 1{'b' if aliased else 'a'}: mountain car, P(rare)=0.01, {how}",
@@ -57,8 +57,11 @@ def _mountain_car_4feature() -> Task:
     return Task(
         name="mountain-car-4feature",
         env=MountainCar(observe_event=True, rare_from=(0, 1), slippery_from=2, jittery_from=3),
-        envvars=BernoulliProduct(
-            ("trigger_a", "trigger_b", "slippery", "jittery"), (0.1, 0.1, 0.2, 0.2)
+        envvars=Product(
+            trigger_a=Bernoulli(0.1),
+            trigger_b=Bernoulli(0.1),
+            slippery=Bernoulli(0.2),
+            jittery=Bernoulli(0.2),
         ),
         features=features,
         policy=LinearSoftmax(features.dim, 3),
@@ -75,7 +78,7 @@ def _robot_arm() -> Task:
     return Task(
         name="robot-arm",
         env=RobotArm(pr),
-        envvars=BernoulliProduct(("near",), (0.02,), stratum_labels=("far", "near")),
+        envvars=Product(near=Bernoulli(0.02, labels=("far", "near"))),
         features=features,
         policy=LinearGaussian(features.dim, 3, sigma=0.2),
         description="Figure 1d: 3-joint arm reaching a target; the wall is near (x=1.2, in the"
@@ -91,7 +94,7 @@ def _robot_arm_continuous() -> Task:
         task,
         name="robot-arm-continuous",
         env=RobotArm(task.env.params, wall_from="position"),
-        envvars=Normal("wall", 3.0, 0.6),
+        envvars=Product(wall=Normal(3.0, 0.6)),
         description="beyond the paper: the arm with the wall at x ~ N(3.0, 0.6^2), so P(x < 1.5)"
         " = 0.6%; the proposal is a Normal with learned mean and std",
     )

@@ -26,7 +26,7 @@ from jax.sharding import PartitionSpec as P
 from offer.config import Config
 from offer.critics import make_critic
 from offer.envvars import importance_weight
-from offer.evaluate import combine_strata, evaluate_strata
+from offer.evaluate import combine_strata, combined_se, evaluate_strata
 from offer.primary import (
     PrimaryState,
     diag_newton_step,
@@ -58,6 +58,7 @@ class EvalPoint(NamedTuple):
     env_steps: jax.Array
     penalty: jax.Array
     penalty_strata: jax.Array
+    eval_se: jax.Array
     q: jax.Array
 
 
@@ -149,8 +150,9 @@ def make_train(task: Task, config: Config) -> Trainer:
         strata = evaluate_strata(keys[:, 1], task, states.theta, config.eval_episodes)
         point = EvalPoint(
             states.env_steps,
-            combine_strata(task, strata),
-            strata,
+            combine_strata(task, strata.mean),
+            strata.mean,
+            combined_se(task, strata.var, config.eval_episodes),
             jax.vmap(envvars.report)(states.psi),
         )
         return states._replace(eval_key=keys[:, 0]), point
@@ -171,6 +173,7 @@ class Curves:
     env_steps: np.ndarray  # (runs, points) environment steps used for training so far
     penalty: np.ndarray  # (runs, points) expected penalty on the original MDP
     penalty_strata: np.ndarray  # (runs, points, n_strata)
+    eval_se: np.ndarray  # (runs, points) the evaluation's own standard error of ``penalty``
     q: np.ndarray  # (runs, points, n_reported) the proposal's probabilities (or mean, std)
 
 
@@ -235,5 +238,6 @@ def train(
         env_steps=stacked.env_steps,
         penalty=stacked.penalty,
         penalty_strata=stacked.penalty_strata,
+        eval_se=stacked.eval_se,
         q=stacked.q,
     )

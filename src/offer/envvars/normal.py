@@ -1,0 +1,188 @@
+"""A diagonal Normal variable (wind, a wall's position): proposal N(mu, diag(sigma^2)).
+
+psi = (mu, log sigma), each of the variable's shape, laid end to end. The proposal's std is kept
+in [std, 4 std] and its mean within mean +- 6 std (``project``): a proposal at least as wide as p
+keeps w = p/f bounded (assumption 1 and bounded weights, the analogue of ``q_min``). OFFER starts
+from mu = mean and sigma = 2 std (``psi_init``), wide enough to sample the thin tails, as a flag's
+proposal starts at 0.5 rather than at p.
+
+Strata, per dimension: ``cells`` equal-width cells over mean +- 6 std (the tails beyond folded
+into the end cells) with their exact probabilities under p; a product of dimensions has
+``cells ** dim`` strata. Evaluation draws z from p within each cell (``stratum_sample``): stratified
+Monte Carlo, unbiased for the expected penalty.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.scipy.special import ndtr, ndtri
+
+from offer.envvars.base import equal_cells
+
+
+def normal_log_pdf(x: jax.Array, mean: jax.Array, std: jax.Array) -> jax.Array:
+    """log N(x; mean, std^2), elementwise."""
+    return -0.5 * ((x - mean) / std) ** 2 - jnp.log(std) - 0.5 * math.log(2 * math.pi)
+
+
+def normal_cdf(x: float, mean: float, std: float) -> float:
+    """The Normal CDF."""
+    return 0.5 * (1.0 + math.erf((x - mean) / (std * math.sqrt(2.0))))
+
+
+@dataclass(frozen=True)
+class Normal:
+    """True N(mean, std^2) in every entry of ``shape``, independent."""
+
+    mean: float
+    std: float
+    shape: tuple[int, ...] = ()
+    cells: int = 24
+    width: float = 6.0
+
+    continuous = True
+
+    def __post_init__(self) -> None:
+        if not self.std > 0:
+            raise ValueError(f"a Normal variable needs std > 0, got {self.std}")
+        if self.cells < 1:
+            raise ValueError(f"cells must be >= 1, got {self.cells}")
+        object.__setattr__(self, "shape", tuple(int(d) for d in np.atleast_1d(self.shape)))
+
+    @property
+    def size(self) -> int:
+        """Number of entries."""
+        return int(np.prod(self.shape)) if self.shape else 1
+
+    @property
+    def psi_size(self) -> int:
+        """A mean and a log std per entry."""
+        return 2 * self.size
+
+    @property
+    def n_strata(self) -> int:
+        """cells ** size."""
+        return self.cells**self.size
+
+    def log_p(self, z: jax.Array) -> jax.Array:
+        """log p(z)."""
+        return jnp.sum(normal_log_pdf(z, self.mean, self.std))
+
+    def log_f(self, psi: jax.Array, z: jax.Array) -> jax.Array:
+        """log f_psi(z) under N(mu, exp(log sigma)^2)."""
+        mu, log_sigma = psi[: self.size], psi[self.size :]
+        return jnp.sum(normal_log_pdf(z, mu, jnp.exp(log_sigma)))
+
+    def grad_log_f(self, psi: jax.Array, z: jax.Array) -> jax.Array:
+        """Gradient in (mu, log sigma): ((z - mu)/s^2, (z - mu)^2/s^2 - 1)."""
+        mu, log_sigma = psi[: self.size], psi[self.size :]
+        scaled = (z - mu) / jnp.exp(log_sigma)
+        return jnp.concatenate([scaled / jnp.exp(log_sigma), scaled**2 - 1.0])
+
+    def sample_f(self, key: jax.Array, psi: jax.Array) -> jax.Array:
+        """z ~ f_psi, shape (size,)."""
+        mu, log_sigma = psi[: self.size], psi[self.size :]
+        return mu + jnp.exp(log_sigma) * jax.random.normal(key, (self.size,))
+
+    def psi_true(self) -> jax.Array:
+        """The proposal equal to p (the PG baseline)."""
+        return self._psi(self.mean, math.log(self.std))
+
+    def psi_init(self, proposal_init: float, q_min: float) -> jax.Array:
+        """OFFER's initial proposal: N(mean, (2 std)^2); the flag arguments do not apply."""
+        del proposal_init, q_min
+        return self._psi(self.mean, math.log(2.0 * self.std))
+
+    def _psi(self, mu: float, log_sigma: float) -> jax.Array:
+        n = self.size
+        return jnp.asarray([mu] * n + [log_sigma] * n, jnp.float32)
+
+    def project(self, psi: jax.Array, q_min: float) -> jax.Array:
+        """Keep the proposal's std in [std, 4 std] and its mean within mean +- 6 std."""
+        del q_min
+        lo, hi = self.mean - self.width * self.std, self.mean + self.width * self.std
+        mu = jnp.clip(psi[: self.size], lo, hi)
+        log_sigma = jnp.clip(psi[self.size :], math.log(self.std), math.log(4.0 * self.std))
+        return jnp.concatenate([mu, log_sigma])
+
+    def report_names(self, name: str) -> tuple[str, ...]:
+        """The proposal's mean and std per entry: ``<name>_mean``, ``<name>_std`` (or ``_i``)."""
+        if not self.shape:
+            return (f"{name}_mean", f"{name}_std")
+        index = [f"_{i}" for i in range(self.size)]
+        return tuple(f"{name}_mean{i}" for i in index) + tuple(f"{name}_std{i}" for i in index)
+
+    def report(self, psi: jax.Array) -> jax.Array:
+        """(mu, sigma) of the proposal."""
+        return jnp.concatenate([psi[: self.size], jnp.exp(psi[self.size :])])
+
+    def value(self, z: jax.Array) -> jax.Array:
+        """z in the variable's shape (a scalar for shape ())."""
+        return z.reshape(self.shape)
+
+    def edges(self) -> np.ndarray:
+        """Cell edges over mean +- width std."""
+        lo, hi = self.mean - self.width * self.std, self.mean + self.width * self.std
+        return equal_cells(lo, hi, self.cells)
+
+    def _cells(self, s: jax.Array) -> jax.Array:
+        """Per-entry cell indices of stratum s (entry 0 varies fastest)."""
+        return (s // (self.cells ** jnp.arange(self.size))) % self.cells
+
+    def stratum_sample(self, key: jax.Array, s: jax.Array) -> jax.Array:
+        """z ~ p within stratum s (inverse CDF; the upper half via the survival function)."""
+        e = self.edges()
+        c = self._cells(s)
+        a = (jnp.asarray(e[:-1], jnp.float32)[c] - self.mean) / self.std
+        b = (jnp.asarray(e[1:], jnp.float32)[c] - self.mean) / self.std
+        a = jnp.where(c == 0, -jnp.inf, a)
+        b = jnp.where(c == self.cells - 1, jnp.inf, b)
+        u = jax.random.uniform(key, () if not self.shape else (self.size,))
+        below = ndtri(ndtr(a) + u * (ndtr(b) - ndtr(a)))
+        above = -ndtri(ndtr(-b) + u * (ndtr(-a) - ndtr(-b)))
+        x = jnp.where(a + b < 0, below, above)
+        return (self.mean + self.std * x).reshape(self.size)
+
+    def _cell_p(self) -> np.ndarray:
+        cdf = np.array([normal_cdf(x, self.mean, self.std) for x in self.edges()])
+        cdf[0], cdf[-1] = 0.0, 1.0
+        return np.diff(cdf)
+
+    def stratum_p(self) -> np.ndarray:
+        """Each stratum's probability under p (the tails beyond 6 std folded into the ends)."""
+        p = np.ones(1)
+        for _ in range(self.size):
+            p = (self._cell_p()[:, None] * p[None, :]).reshape(-1)
+        return p
+
+    def stratum_index(self, z: jax.Array) -> jax.Array:
+        """The stratum holding z (values beyond the range go to the end cells)."""
+        e = self.edges()
+        cell = jnp.floor((z - e[0]) / (e[1] - e[0])).astype(jnp.int32)
+        cell = jnp.clip(cell, 0, self.cells - 1)
+        return jnp.sum(cell * (self.cells ** jnp.arange(self.size, dtype=jnp.int32)))
+
+    def _mids(self) -> np.ndarray:
+        e = self.edges()
+        return (e[:-1] + e[1:]) / 2
+
+    def stratum_values(self) -> np.ndarray:
+        """Cell midpoints, shape (n_strata, size)."""
+        mids = self._mids()
+        grids = np.meshgrid(*([mids] * self.size), indexing="ij")
+        return np.stack([g.reshape(-1) for g in grids[::-1]], axis=1).astype(np.float32)
+
+    def stratum_labels(self, name: str) -> tuple[str, ...]:
+        """Labels like ``wall@1.35`` (the cell midpoint)."""
+        return tuple(
+            f"{name}@" + ",".join(f"{x:.2f}" for x in row) for row in self.stratum_values()
+        )
+
+    def describe(self) -> dict:
+        """The true distribution, for config.json."""
+        return {"family": "normal", "mean": self.mean, "std": self.std, "shape": list(self.shape)}

@@ -1,0 +1,264 @@
+"""Named environment variables of mixed families: ``Product(gust=Bernoulli(0.01), ...)``.
+
+z and psi are flat float vectors with each variable's entries laid end to end in the order
+given; ``unflatten`` turns z into a dict of the variables' values (for a simulator's ``apply``).
+The variables are independent under p and under the proposal, so log p, log f and their
+gradients are sums and concatenations over the members. All Bernoulli members form one block
+that is drawn with one key and evaluated as one vector (many flags are the common case).
+
+Strata are the cartesian product of the members' strata, member 0 varying fastest: exact
+enumeration when every member is discrete, stratified Monte Carlo where continuous members are
+present. When the product would have more than ``MAX_STRATA`` (256) strata, the product has one
+stratum and evaluation draws z from p (plain Monte Carlo, with its standard error reported).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from offer.envvars.base import MAX_STRATA, Family
+from offer.envvars.bernoulli import Bernoulli, bernoulli_log_prob
+
+
+class Product:
+    """Independent named environment variables; see the module docstring."""
+
+    def __init__(self, **members: Family) -> None:
+        if not members:
+            raise ValueError("Product needs at least one environment variable, e.g. rare=...")
+        for name, member in members.items():
+            missing = [
+                m for m in ("log_p", "log_f", "sample_f", "stratum_p") if not hasattr(member, m)
+            ]
+            if missing:
+                raise TypeError(
+                    f"environment variable {name!r} is {member!r}, not a family such as "
+                    "Bernoulli(p), Categorical(probs), Normal(mean, std) or Beta(a, b)"
+                )
+        self.members: dict[str, Family] = dict(members)
+        z_ends = np.cumsum([m.size for m in members.values()])
+        psi_ends = np.cumsum([m.psi_size for m in members.values()])
+        self._z = {
+            n: slice(int(e - m.size), int(e))
+            for (n, m), e in zip(members.items(), z_ends, strict=True)
+        }
+        self._psi = {
+            n: slice(int(e - m.psi_size), int(e))
+            for (n, m), e in zip(members.items(), psi_ends, strict=True)
+        }
+        flags = [n for n, m in members.items() if isinstance(m, Bernoulli)]
+        self._flags = flags
+        self._flag_z = np.array([self._z[n].start for n in flags], np.int32)
+        self._flag_psi = np.array([self._psi[n].start for n in flags], np.int32)
+        self._flag_p = np.array([members[n].p for n in flags], np.float32)
+        self._others = [n for n in members if n not in flags]
+        counts = [m.n_strata for m in members.values()]
+        self._counts = np.array(counts, np.int64)
+        self.stratified = int(np.prod(self._counts.astype(float))) <= MAX_STRATA
+
+    def __repr__(self) -> str:
+        return "Product(" + ", ".join(f"{n}={m!r}" for n, m in self.members.items()) + ")"
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """The variables' names, in order."""
+        return tuple(self.members)
+
+    @property
+    def size(self) -> int:
+        """Length of the flat z."""
+        return sum(m.size for m in self.members.values())
+
+    @property
+    def psi_size(self) -> int:
+        """Length of the flat psi."""
+        return sum(m.psi_size for m in self.members.values())
+
+    @property
+    def exact(self) -> bool:
+        """Whether evaluation over the strata is exact (every member discrete, stratified)."""
+        return self.stratified and not any(m.continuous for m in self.members.values())
+
+    # --- the distributions -------------------------------------------------------------------
+
+    def log_p(self, z: jax.Array) -> jax.Array:
+        """log p(z) under the true distribution."""
+        return self._sum(lambda n, m: m.log_p(z[self._z[n]]), lambda: self._flag_p, z)
+
+    def log_f(self, psi: jax.Array, z: jax.Array) -> jax.Array:
+        """log f_psi(z) under the proposal."""
+        return self._sum(
+            lambda n, m: m.log_f(psi[self._psi[n]], z[self._z[n]]),
+            lambda: jax.nn.sigmoid(psi[self._flag_psi]),
+            z,
+        )
+
+    def _sum(self, other, flag_probs, z: jax.Array) -> jax.Array:
+        """The flags' block (one vectorised sum) plus every other member's term."""
+        total = None
+        if self._flags:
+            total = bernoulli_log_prob(jnp.asarray(flag_probs()), z[self._flag_z])
+        for n in self._others:
+            term = other(n, self.members[n])
+            total = term if total is None else total + term
+        return total
+
+    def grad_log_f(self, psi: jax.Array, z: jax.Array) -> jax.Array:
+        """Gradient of log f_psi(z) in psi, shape (psi_size,)."""
+        return jnp.concatenate(
+            [m.grad_log_f(psi[self._psi[n]], z[self._z[n]]) for n, m in self.members.items()]
+        )
+
+    def _keys(self, key: jax.Array, count: int) -> list[jax.Array]:
+        return [key] if count == 1 else list(jax.random.split(key, count))
+
+    def sample_f(self, key: jax.Array, psi: jax.Array) -> jax.Array:
+        """z ~ f_psi as a flat float vector."""
+        keys = self._keys(key, bool(self._flags) + len(self._others))
+        parts: dict[str, jax.Array] = {}
+        if self._flags:
+            flags = jax.random.bernoulli(keys.pop(0), jax.nn.sigmoid(psi[self._flag_psi]))
+            parts.update(
+                {n: flags[i : i + 1].astype(jnp.float32) for i, n in enumerate(self._flags)}
+            )
+        for n, k in zip(self._others, keys, strict=True):
+            parts[n] = self.members[n].sample_f(k, psi[self._psi[n]])
+        return jnp.concatenate([parts[n] for n in self.members])
+
+    def sample_p(self, key: jax.Array) -> jax.Array:
+        """z ~ p."""
+        return self.sample_f(key, self.psi_true())
+
+    def psi_true(self) -> jax.Array:
+        """The proposal equal to p (the PG baseline's f = p, so w = 1)."""
+        return jnp.concatenate([m.psi_true() for m in self.members.values()])
+
+    def psi_init(self, proposal_init: float, q_min: float) -> jax.Array:
+        """OFFER's initial proposal (each family's; flags start at ``proposal_init``)."""
+        return jnp.concatenate([m.psi_init(proposal_init, q_min) for m in self.members.values()])
+
+    def project(self, psi: jax.Array, q_min: float) -> jax.Array:
+        """Each family's projection onto proposals with bounded weights."""
+        return jnp.concatenate(
+            [m.project(psi[self._psi[n]], q_min) for n, m in self.members.items()]
+        )
+
+    # --- what is reported and how users see z -------------------------------------------------
+
+    def report_names(self) -> tuple[str, ...]:
+        """Names of the reported proposal parameters (``q_<name>`` columns)."""
+        return tuple(r for n, m in self.members.items() for r in m.report_names(n))
+
+    def report(self, psi: jax.Array) -> jax.Array:
+        """Probabilities of discrete members, mean and std of continuous ones."""
+        return jnp.concatenate([m.report(psi[self._psi[n]]) for n, m in self.members.items()])
+
+    def unflatten(self, z: jax.Array) -> dict[str, jax.Array]:
+        """The flat z as a dict of values: flags as 0.0/1.0, categories as int32, Normals shaped."""
+        return {n: m.value(z[self._z[n]]) for n, m in self.members.items()}
+
+    def flatten(self, values: dict[str, Any]) -> jax.Array:
+        """The inverse of ``unflatten``: a dict with every variable's value to the flat z."""
+        missing = set(self.members) - set(values)
+        unknown = set(values) - set(self.members)
+        if missing or unknown:
+            raise ValueError(
+                f"z needs exactly the variables {list(self.members)}; "
+                f"missing {sorted(missing)}, unknown {sorted(unknown)}"
+            )
+        parts = []
+        for n, m in self.members.items():
+            v = jnp.asarray(values[n], jnp.float32).reshape(-1)
+            if v.shape != (m.size,):
+                raise ValueError(f"z[{n!r}] needs {m.size} value(s), got shape {v.shape}")
+            parts.append(v)
+        return jnp.concatenate(parts)
+
+    def describe(self) -> dict:
+        """The true distribution, for config.json."""
+        return {
+            "family": "product",
+            "variables": {n: m.describe() for n, m in self.members.items()},
+            "stratified": self.stratified,
+        }
+
+    def with_p(self, **p: float) -> Product:
+        """The same variables with some flags' true probabilities replaced."""
+        unknown = set(p) - set(self.members)
+        if unknown:
+            raise ValueError(
+                f"unknown environment variable(s) {sorted(unknown)}; known: {list(self.members)}"
+            )
+        members = dict(self.members)
+        for name, prob in p.items():
+            member = members[name]
+            if not isinstance(member, Bernoulli):
+                raise ValueError(
+                    f"{name!r} is a {type(member).__name__} variable, not a flag with a probability"
+                )
+            members[name] = Bernoulli(prob, member.labels)
+        return Product(**members)
+
+    # --- strata for evaluation and for the baseline -------------------------------------------
+
+    @property
+    def n_strata(self) -> int:
+        """Number of strata (1 beyond ``MAX_STRATA``: plain Monte Carlo)."""
+        return int(np.prod(self._counts)) if self.stratified else 1
+
+    def _member_strata(self, s: jax.Array) -> list[jax.Array]:
+        strides = np.concatenate([[1], np.cumprod(self._counts)[:-1]])
+        return [(s // int(st)) % int(c) for st, c in zip(strides, self._counts, strict=True)]
+
+    def stratum_sample(self, key: jax.Array, s: jax.Array) -> jax.Array:
+        """z drawn from p within stratum s (beyond ``MAX_STRATA``: z ~ p)."""
+        if not self.stratified:
+            return self.sample_p(key)
+        random = [n for n, m in self.members.items() if m.continuous]
+        keys = dict(zip(random, self._keys(key, len(random)) if random else [], strict=True))
+        parts = [
+            m.stratum_sample(keys.get(n, key), s_m)
+            for (n, m), s_m in zip(self.members.items(), self._member_strata(s), strict=True)
+        ]
+        return jnp.concatenate(parts)
+
+    def stratum_p(self) -> np.ndarray:
+        """p of every stratum; sums to 1."""
+        if not self.stratified:
+            return np.ones(1)
+        p = np.ones(1)
+        for m in self.members.values():
+            p = (m.stratum_p()[:, None] * p[None, :]).reshape(-1)
+        return p
+
+    def stratum_index(self, z: jax.Array) -> jax.Array:
+        """Index of the stratum holding z."""
+        if not self.stratified:
+            return jnp.zeros((), jnp.int32)
+        strides = np.concatenate([[1], np.cumprod(self._counts)[:-1]]).astype(np.int32)
+        index = [m.stratum_index(z[self._z[n]]) for n, m in self.members.items()]
+        return sum(int(st) * i for st, i in zip(strides, index, strict=True))
+
+    def strata(self) -> np.ndarray:
+        """A representative z of every stratum (its value, or cell midpoints), in order."""
+        rows = np.zeros((1, 0), np.float32)
+        for m in self.members.values():
+            v = m.stratum_values()
+            rows = np.concatenate(
+                [np.tile(rows, (len(v), 1)), np.repeat(v, len(rows), axis=0)], axis=1
+            )
+        return rows
+
+    def stratum_names(self) -> tuple[str, ...]:
+        """Labels of the strata (``penalty_<label>`` columns): the members' non-empty labels."""
+        if not self.stratified:
+            return ("all",)
+        names: list[tuple[str, ...]] = [()]
+        for n, m in self.members.items():
+            labels = m.stratum_labels(n)
+            names = [row + (lab,) for lab in labels for row in names]
+        return tuple("+".join(part for part in row if part) or "none" for row in names)
