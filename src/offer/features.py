@@ -83,3 +83,75 @@ class ModulatedTileCoding:
         idx, val = self.tiling(obs)
         m = jnp.clip((self.mod_high - obs[self.mod_index]) / (self.mod_high - self.mod_low), 0, 1)
         return jnp.concatenate([idx, idx + self.tiling.dim]), jnp.concatenate([val, m * val])
+
+
+MAX_TILES = 1_000_000
+UNBOUNDED = 1e30  # spaces often write "no bound" as +-float32 max rather than inf
+
+
+def bounded(x: np.ndarray) -> np.ndarray:
+    """Which bounds are real ones (finite and below ``UNBOUNDED`` in size)."""
+    return np.isfinite(x) & (np.abs(x) < UNBOUNDED)
+
+
+def tile_coding_from_bounds(
+    low, high, tiles: int = 6, tilings: int = 4, copies: int = 1
+) -> TileCoding:
+    """A tile coding over the box [low, high]; every bound must be finite (pass your own)."""
+    low, high = np.asarray(low, np.float64).reshape(-1), np.asarray(high, np.float64).reshape(-1)
+    if low.shape != high.shape:
+        raise ValueError(f"bounds of different shapes: low {low.shape}, high {high.shape}")
+    bad = np.flatnonzero(~(bounded(low) & bounded(high))).tolist()
+    if bad:
+        raise ValueError(
+            f"observation entries {bad} have infinite bounds; give finite bounds "
+            "(features=TileCoding(low, high)) or use dense features (features=Linear(...))"
+        )
+    if np.any(high <= low):
+        raise ValueError(f"every high bound must exceed its low bound: low {low}, high {high}")
+    coding = TileCoding(tuple(low.tolist()), tuple(high.tolist()), tiles, tilings, copies)
+    if coding.dim > MAX_TILES:
+        raise ValueError(
+            f"a tile coding of {low.size} inputs with {tiles} tiles has {coding.dim} features "
+            f"(over {MAX_TILES}); use fewer tiles or dense features (Linear)"
+        )
+    return coding
+
+
+@dataclass(frozen=True)
+class Linear:
+    """Dense features: the normalised observation (obs - center) / scale, and a bias of 1.
+
+    ``copies`` works as for ``TileCoding``: the observation entry after the normalised ones
+    selects which copy of the weights is active (an observed event gets weights of its own).
+    """
+
+    center: tuple[float, ...]
+    scale: tuple[float, ...]
+    copies: int = 1
+
+    @classmethod
+    def from_bounds(cls, low, high, copies: int = 1) -> Linear:
+        """Centre and half-width from the bounds; entries without finite bounds are unscaled."""
+        low, high = (
+            np.asarray(low, np.float64).reshape(-1),
+            np.asarray(high, np.float64).reshape(-1),
+        )
+        finite = bounded(low) & bounded(high) & (high > low)
+        center = np.where(finite, (low + high) / 2, 0.0)
+        scale = np.where(finite, (high - low) / 2, 1.0)
+        return cls(tuple(center.tolist()), tuple(scale.tolist()), copies)
+
+    @property
+    def dim(self) -> int:
+        """(inputs + 1) per copy."""
+        return self.copies * (len(self.center) + 1)
+
+    def __call__(self, obs: jax.Array) -> tuple[jax.Array, jax.Array]:
+        """Indices 0..n (shifted to the active copy) and the values (normalised obs, 1)."""
+        n = len(self.center)
+        x = (obs[:n] - jnp.asarray(self.center, jnp.float32)) / jnp.asarray(self.scale, jnp.float32)
+        idx = jnp.arange(n + 1, dtype=jnp.int32)
+        if self.copies > 1:
+            idx = idx + jnp.clip(obs[n].astype(jnp.int32), 0, self.copies - 1) * (n + 1)
+        return idx, jnp.concatenate([x, jnp.ones((1,), jnp.float32)])

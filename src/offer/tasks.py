@@ -5,6 +5,10 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 from typing import Any
 
+import jax
+import jax.numpy as jnp
+import numpy as np
+
 from offer.config import Config, ConfigError
 from offer.envs import MountainCar
 from offer.envs.robot_arm import RobotArm, RobotArmParams
@@ -13,9 +17,17 @@ from offer.features import ModulatedTileCoding, TileCoding
 from offer.policies import LinearGaussian, LinearSoftmax, Policy
 
 
+class TaskError(ConfigError):
+    """A task whose parts do not fit together; the message names the part and the shape."""
+
+
 @dataclass(frozen=True, eq=False)
 class Task:
-    """What Alg. 3 needs to know about a problem; bring your own by constructing one."""
+    """What Alg. 3 needs to know about a problem; bring your own by constructing one.
+
+    Construction checks the parts against each other with ``jax.eval_shape`` (``validate``), so
+    a missing method or a wrong shape is reported here, not from inside a jitted loop.
+    """
 
     name: str
     env: Any
@@ -25,9 +37,102 @@ class Task:
     defaults: Config = field(default_factory=Config)
     description: str = ""
 
+    def __post_init__(self) -> None:
+        validate(self)
+
     def with_p(self, **p: float) -> Task:
         """The same task with some true probabilities of environment variables replaced."""
         return replace(self, envvars=self.envvars.with_p(**p))
+
+
+def _first_line(err: Exception) -> str:
+    text = str(err).strip().splitlines()
+    return f"{type(err).__name__}: {text[0] if text else ''}"
+
+
+def _shape(tree: Any) -> str:
+    return str(jax.tree.map(lambda x: tuple(x.shape), tree))
+
+
+def validate(task: Task) -> None:
+    """Check a task's environment, variables, features and policy fit; raise ``TaskError``.
+
+    The environment protocol (``offer/envs/__init__.py``): ``max_steps`` (int >= 1),
+    ``reset(key, z) -> state`` with a boolean ``state.done``, ``observation(state) -> obs``
+    (a float vector), ``step(key, state, action) -> (state, penalty, done)`` with the state's
+    structure unchanged and scalar penalty and done.
+    """
+    env, ev, feats, policy = task.env, task.envvars, task.features, task.policy
+    where = f"task {task.name!r}"
+    if not isinstance(ev, Product):
+        raise TaskError(f"{where}: envvars must be an offer.envvars.Product, got {type(ev)}")
+    steps = getattr(env, "max_steps", None)
+    if not isinstance(steps, int | np.integer) or steps < 1:
+        raise TaskError(f"{where}: env.max_steps must be an int >= 1, got {steps!r}")
+    if getattr(env, "host", False):
+        if not callable(getattr(env, "rollout_batch", None)):
+            raise TaskError(f"{where}: a host environment needs a rollout_batch method")
+        return  # a host (Gymnasium) environment checks itself when it is built
+    missing = [m for m in ("reset", "step", "observation") if not callable(getattr(env, m, None))]
+    if missing:
+        raise TaskError(f"{where}: the environment has no method(s) {', '.join(missing)}")
+    if feats.dim != policy.dim:
+        raise TaskError(f"{where}: features have dim {feats.dim} but the policy {policy.dim}")
+    key = jax.random.PRNGKey(0)
+    z = jax.ShapeDtypeStruct((ev.size,), jnp.float32)
+
+    def attempt(what: str, fn, *args):
+        try:
+            return jax.eval_shape(fn, *args)
+        except Exception as err:  # noqa: BLE001 - any failure is reported on one line
+            raise TaskError(f"{where}: {what} failed: {_first_line(err)}") from None
+
+    state = attempt(f"env.reset(key, z) with z of shape ({ev.size},)", env.reset, key, z)
+    done = getattr(state, "done", None)
+    if done is None or done.shape != () or done.dtype != jnp.bool_:
+        raise TaskError(f"{where}: env.reset must return a state with a scalar bool `done`")
+    obs = attempt("env.observation(state)", env.observation, state)
+    if not hasattr(obs, "shape") or len(obs.shape) != 1:
+        raise TaskError(
+            f"{where}: env.observation(state) must return a vector of shape (n,), got {_shape(obs)}"
+        )
+    idx, val = attempt(f"features(obs) with obs of shape {obs.shape}", feats, obs)
+    if idx.shape != val.shape or len(idx.shape) != 1 or not jnp.issubdtype(idx.dtype, jnp.integer):
+        raise TaskError(
+            f"{where}: features(obs) must return int indices and values of one shape (k,), got "
+            f"{idx.shape} {idx.dtype} and {val.shape}"
+        )
+    noise = attempt("policy.noise(key, 1)", lambda k: policy.noise(k, 1), key)
+    theta = attempt("policy.init()", policy.init)
+    action, _ = attempt(
+        "policy.act(theta, idx, val, noise)",
+        policy.act,
+        theta,
+        idx,
+        val,
+        jax.ShapeDtypeStruct(noise.shape[1:], noise.dtype),
+    )
+    out = attempt(
+        f"env.step(key, state, action) with action {_shape(action)}", env.step, key, state, action
+    )
+    if not (isinstance(out, tuple) and len(out) == 3):
+        raise TaskError(f"{where}: env.step must return (state, penalty, done)")
+    new, penalty, new_done = out
+    same = jax.tree.structure(new) == jax.tree.structure(state) and all(
+        a.shape == b.shape
+        for a, b in zip(jax.tree.leaves(new), jax.tree.leaves(state), strict=True)
+    )
+    if not same:
+        raise TaskError(
+            f"{where}: env.step must return a state shaped like reset's: {_shape(state)}, got "
+            f"{_shape(new)}"
+        )
+    if getattr(penalty, "shape", None) != ():
+        raise TaskError(
+            f"{where}: env.step's penalty must be a scalar, got shape {_shape(penalty)}"
+        )
+    if getattr(new_done, "shape", None) != ():
+        raise TaskError(f"{where}: env.step's done must be a scalar, got shape {_shape(new_done)}")
 
 
 def _mountain_car(aliased: bool) -> Task:
