@@ -1,8 +1,10 @@
 """OFFER: off-environment reinforcement learning (Ciosek & Whiteson, AAAI 2017) in JAX."""
 
+from offer import adapters, envvars
 from offer.config import Config, ConfigError
+from offer.loading import load_task
 from offer.results import load_results, save_results
-from offer.tasks import Task, make, tasks
+from offer.tasks import Task, TaskError, make, tasks
 from offer.train import Curves, make_train, train
 
 __all__ = [
@@ -10,6 +12,10 @@ __all__ = [
     "ConfigError",
     "Curves",
     "Task",
+    "TaskError",
+    "adapters",
+    "envvars",
+    "load_task",
     "load_results",
     "make",
     "make_train",

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 import sys
 import time
 from pathlib import Path
@@ -12,8 +13,9 @@ from typing import Any
 
 from offer.config import ALGOS, Config, ConfigError
 from offer.experiment import train_and_save
+from offer.loading import load_task
 from offer.plots import plot_results
-from offer.tasks import Task, make, tasks
+from offer.tasks import Task, make, registered, tasks
 
 DEMO = {"task": "mountain-car-unaliased", "runs": 48, "episodes": 3000, "eval_every": 250}
 
@@ -66,7 +68,7 @@ def _parse_assignments(items: list[str], what: str) -> dict[str, str]:
 
 def _task_from_args(name: str, p_items: list[str]) -> Task:
     """The named task with any --p overrides of true probabilities."""
-    task = make(name)
+    task = load_task(name)
     overrides = {}
     for var, value in _parse_assignments(p_items, "--p").items():
         try:
@@ -129,7 +131,7 @@ def run_experiment(
 def _cmd_run(args: argparse.Namespace) -> None:
     task = _task_from_args(args.task, args.p)
     configs = _configs(task, args)
-    out = Path(args.out) if args.out else Path("results") / task.name
+    out = Path(args.out) if args.out else Path("results") / re.sub(r"[^\w.-]+", "_", task.name)
     run_experiment(task, configs, args.runs, args.seed, out, args.force)
 
 
@@ -138,8 +140,10 @@ def _cmd_plot(args: argparse.Namespace) -> None:
 
 
 def _cmd_tasks(args: argparse.Namespace) -> None:
+    plugins = registered()
     for name in tasks():
-        print(f"{name:<26} {make(name).description}")
+        where = f"(from {plugins[name].value})" if name in plugins else make(name).description
+        print(f"{name:<26} {where}")
 
 
 def _cmd_demo(args: argparse.Namespace) -> None:
@@ -193,7 +197,9 @@ def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="offer", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     run = sub.add_parser("run", help="train algorithms on a task and write a results directory")
-    run.add_argument("task", help="task name (see `offer tasks`)")
+    run.add_argument(
+        "task", help="a task name (see `offer tasks`), path/to/file.py:function or module:function"
+    )
     run.add_argument("--algo", default="offer,pg", help="comma-separated: offer, pg")
     run.add_argument("--runs", type=int, default=48, help="independent runs per algorithm")
     run.add_argument("--episodes", type=int, default=None, help="training episodes per run")

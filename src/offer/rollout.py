@@ -51,8 +51,11 @@ def rollout_batch(
     ``keys`` and ``z`` have a leading axis B; episode b follows ``theta[owner[b]]`` (``owner``
     defaults to ``arange(B)``, i.e. one theta per episode), so runs can share parameters
     without copying them. The while loop's condition is over the whole batch, which is why the
-    batch is explicit here rather than left to ``vmap``.
+    batch is explicit here rather than left to ``vmap``. An environment stepped on the host
+    (``env.host``, the Gymnasium adapter) rolls the batch out itself, outside any jit.
     """
+    if getattr(task.env, "host", False):
+        return task.env.rollout_batch(keys, task, theta, z, owner)
     env, features, policy = task.env, task.features, task.policy
     horizon = env.max_steps
     batch = keys.shape[0]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+from importlib.metadata import entry_points
 from typing import Any
 
 import jax
@@ -45,7 +46,8 @@ class Task:
         return replace(self, envvars=self.envvars.with_p(**p))
 
 
-def _first_line(err: Exception) -> str:
+def first_line(err: Exception) -> str:
+    """The type and first line of an error's message."""
     text = str(err).strip().splitlines()
     return f"{type(err).__name__}: {text[0] if text else ''}"
 
@@ -85,7 +87,7 @@ def validate(task: Task) -> None:
         try:
             return jax.eval_shape(fn, *args)
         except Exception as err:  # noqa: BLE001 - any failure is reported on one line
-            raise TaskError(f"{where}: {what} failed: {_first_line(err)}") from None
+            raise TaskError(f"{where}: {what} failed: {first_line(err)}") from None
 
     state = attempt(f"env.reset(key, z) with z of shape ({ev.size},)", env.reset, key, z)
     done = getattr(state, "done", None)
@@ -214,13 +216,29 @@ _REGISTRY = {
 }
 
 
+ENTRY_POINTS = "offer.tasks"
+
+
+def registered() -> dict[str, Any]:
+    """Tasks that installed packages register in the ``offer.tasks`` entry-point group."""
+    return {ep.name: ep for ep in entry_points(group=ENTRY_POINTS) if ep.name not in _REGISTRY}
+
+
 def tasks() -> list[str]:
-    """Names of the built-in tasks."""
-    return list(_REGISTRY)
+    """Names of the built-in tasks, then those registered by installed packages."""
+    return list(_REGISTRY) + sorted(registered())
 
 
 def make(name: str) -> Task:
-    """The built-in task called ``name``."""
-    if name not in _REGISTRY:
-        raise ConfigError(f"unknown task {name!r}; choose from {', '.join(_REGISTRY)}")
-    return _REGISTRY[name]()
+    """The built-in or registered task called ``name``."""
+    if name in _REGISTRY:
+        return _REGISTRY[name]()
+    found = registered().get(name)
+    if found is None:
+        raise TaskError(
+            f"unknown task {name!r}; choose from {', '.join(tasks())}, or give "
+            "path/to/file.py:function or module:function"
+        )
+    from offer.loading import task_from
+
+    return task_from(found.load, f"entry point {name} ({found.value})")

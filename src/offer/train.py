@@ -70,6 +70,8 @@ class Trainer:
     learn: Callable[[RunState, Trajectory], RunState]  # one run, a batch of m trajectories
     chunk: Callable[[RunState], tuple[RunState, EvalPoint]]  # a batch of runs
     evaluate: Callable[[RunState], tuple[RunState, EvalPoint]]  # a batch of runs
+    draw: Callable[[RunState], tuple[RunState, jax.Array, jax.Array, jax.Array]]  # a batch
+    learn_batch: Callable[[RunState, Trajectory], RunState]  # a batch of runs
 
 
 def make_train(task: Task, config: Config) -> Trainer:
@@ -130,8 +132,8 @@ def make_train(task: Task, config: Config) -> Trainer:
             env_steps=state.env_steps + jnp.sum(trajs.mask).astype(jnp.int32),
         )
 
-    def iteration(states: RunState, _: None) -> tuple[RunState, None]:
-        """One pass of Alg. 3's loop for every run: z ~ f_psi, tau ~ pi_theta, then learn."""
+    def draw(states: RunState) -> tuple[RunState, jax.Array, jax.Array, jax.Array]:
+        """Alg. 3 lines 1-2 for every run: z ~ f_psi and the episodes' keys (runs x m each)."""
         runs, m = states.key.shape[0], config.batch_size
         keys = jax.vmap(lambda k: jax.random.split(k, 3))(states.key)
         z = jax.vmap(
@@ -139,11 +141,24 @@ def make_train(task: Task, config: Config) -> Trainer:
         )(keys[:, 1], states.psi)
         tau_keys = jax.vmap(lambda k: jax.random.split(k, m))(keys[:, 2])
         owner = jnp.repeat(jnp.arange(runs), m)
-        trajs = rollout_batch(
-            tau_keys.reshape(runs * m, -1), task, states.theta, z.reshape(runs * m, -1), owner
+        return (
+            states._replace(key=keys[:, 0]),
+            tau_keys.reshape(runs * m, -1),
+            z.reshape(runs * m, -1),
+            owner,
         )
+
+    def learn_batch(states: RunState, trajs: Trajectory) -> RunState:
+        """``learn`` for every run, on its m trajectories (a leading axis of runs x m)."""
+        runs, m = states.key.shape[0], config.batch_size
         trajs = jax.tree.map(lambda x: x.reshape(runs, m, *x.shape[1:]), trajs)
-        return jax.vmap(learn)(states._replace(key=keys[:, 0]), trajs), None
+        return jax.vmap(learn)(states, trajs)
+
+    def iteration(states: RunState, _: None) -> tuple[RunState, None]:
+        """One pass of Alg. 3's loop for every run: z ~ f_psi, tau ~ pi_theta, then learn."""
+        states, keys, z, owner = draw(states)
+        trajs = rollout_batch(keys, task, states.theta, z, owner)
+        return learn_batch(states, trajs), None
 
     def evaluate(states: RunState) -> tuple[RunState, EvalPoint]:
         keys = jax.vmap(jax.random.split)(states.eval_key)
@@ -161,7 +176,7 @@ def make_train(task: Task, config: Config) -> Trainer:
         states, _ = jax.lax.scan(iteration, states, None, length=config.eval_every)
         return evaluate(states)
 
-    return Trainer(init, learn, chunk, evaluate)
+    return Trainer(init, learn, chunk, evaluate, draw, learn_batch)
 
 
 @dataclass(frozen=True)
@@ -199,6 +214,22 @@ def parallel_over_runs(
     )
 
 
+def host_chunk(
+    task: Task, trainer: Trainer, eval_every: int
+) -> Callable[[RunState], tuple[RunState, EvalPoint]]:
+    """``chunk`` for an environment stepped on the host (Gymnasium): the same jitted draw and
+    learning step around the host's rollout, then an evaluation (rolled out on the host too)."""
+    draw, learn_batch = jax.jit(trainer.draw), jax.jit(trainer.learn_batch)
+
+    def chunk(states: RunState) -> tuple[RunState, EvalPoint]:
+        for _ in range(eval_every):
+            states, keys, z, owner = draw(states)
+            states = learn_batch(states, rollout_batch(keys, task, states.theta, z, owner))
+        return trainer.evaluate(states)
+
+    return chunk
+
+
 def run_keys(seed: int, runs: int) -> jax.Array:
     """One PRNG key per run; the same for every algorithm (common random numbers)."""
     return jax.random.split(jax.random.PRNGKey(seed), runs)
@@ -222,8 +253,11 @@ def train(
         raise ValueError(f"runs must be >= 1, got {runs}")
     trainer = make_train(task, config)
     states = jax.jit(jax.vmap(trainer.init))(run_keys(seed, runs))
-    evaluate, states = parallel_over_runs(trainer.evaluate, states, devices)
-    chunk, _ = parallel_over_runs(trainer.chunk, states, devices)
+    if getattr(task.env, "host", False):
+        evaluate, chunk = trainer.evaluate, host_chunk(task, trainer, config.eval_every)
+    else:
+        evaluate, states = parallel_over_runs(trainer.evaluate, states, devices)
+        chunk, _ = parallel_over_runs(trainer.chunk, states, devices)
     state, first = evaluate(states)
     points = [jax.device_get(first)]
     for c in range(config.episodes // config.eval_every):

@@ -30,7 +30,7 @@ from offer.adapters.common import (
 )
 from offer.config import ConfigError
 from offer.envvars import Product
-from offer.tasks import Task
+from offer.tasks import Task, TaskError, first_line
 
 
 class Step(NamedTuple):
@@ -71,7 +71,13 @@ class GymnaxEnv:
 
     def reset(self, key: jax.Array, z: jax.Array) -> GymnaxState:
         """gymnax ``reset_env`` under the params that ``apply`` makes of z."""
-        params = strong(self.apply(self.params, self.envvars.unflatten(z)))
+        values = self.envvars.unflatten(z)
+        try:
+            params = strong(self.apply(self.params, values))
+        except Exception as err:  # noqa: BLE001 - users' apply may raise anything
+            raise TaskError(
+                f"apply(params, z) failed with z = dict of {list(values)}: {first_line(err)}"
+            ) from None
         obs, env_state = self.env.reset_env(key, params)
         zero = jnp.zeros((), jnp.int32)
         return GymnaxState(strong(env_state), obs, params, z, zero, jnp.array(False))

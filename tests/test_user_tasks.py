@@ -1,0 +1,204 @@
+"""Users' own tasks: the JAX protocol checked when a Task is built, and tasks loaded from code."""
+
+import textwrap
+from dataclasses import dataclass, replace
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import pytest
+
+import offer
+from offer.cli import main
+from offer.envvars import Bernoulli, Product
+from offer.features import Linear
+from offer.policies import LinearSoftmax
+
+
+class S(NamedTuple):
+    x: jax.Array
+    z: jax.Array
+    done: jax.Array
+
+
+@dataclass(frozen=True)
+class Walk:
+    """A 1-D walk to the right; the rare flag doubles the cost per step."""
+
+    max_steps: int = 20
+
+    def reset(self, key, z):
+        return S(jnp.zeros((1,)), z, jnp.array(False))
+
+    def step(self, key, state, action):
+        x = state.x + (action - 0.5)
+        done = x[0] >= 3.0
+        return S(x, state.z, done), 1.0 + state.z[0], done
+
+    def observation(self, state):
+        return state.x
+
+
+def walk_task(env=None, **changes) -> offer.Task:
+    features = Linear((0.0,), (3.0,))
+    parts = {
+        "name": "walk",
+        "env": env or Walk(),
+        "envvars": Product(rare=Bernoulli(0.1)),
+        "features": features,
+        "policy": LinearSoftmax(features.dim, 2),
+    }
+    return offer.Task(**{**parts, **changes})
+
+
+def test_a_plain_jax_task_trains():
+    curves = offer.train(walk_task(), offer.Config(episodes=20, eval_every=10), runs=2)
+    assert curves.penalty.shape == (2, 3)
+
+
+class NoObservation:
+    max_steps = 5
+
+    def reset(self, key, z):
+        return S(jnp.zeros((1,)), z, jnp.array(False))
+
+    def step(self, key, state, action):
+        return state, 0.0, state.done
+
+
+class VectorPenalty(Walk):
+    def step(self, key, state, action):
+        s, p, d = super().step(key, state, action)
+        return s, jnp.full((3,), p), d
+
+
+class GrowingState(Walk):
+    def step(self, key, state, action):
+        s, p, d = super().step(key, state, action)
+        return s._replace(x=jnp.concatenate([s.x, s.x])), p, d
+
+
+class WrongZ(Walk):
+    def reset(self, key, z):
+        return S(z.reshape(2)[:1], z, jnp.array(False))
+
+
+class MatrixObservation(Walk):
+    def observation(self, state):
+        return state.x[None]
+
+
+@pytest.mark.parametrize(
+    ("env", "message"),
+    [
+        (NoObservation(), "no method\\(s\\) observation"),
+        (VectorPenalty(), "penalty must be a scalar, got shape \\(3,\\)"),
+        (GrowingState(), "state shaped like reset's"),
+        (WrongZ(), "env.reset\\(key, z\\) with z of shape \\(1,\\) failed"),
+        (MatrixObservation(), "observation\\(state\\) must return a vector"),
+        (Walk(max_steps=0), "max_steps must be an int >= 1"),
+    ],
+)
+def test_protocol_errors_name_the_method_and_shape(env, message):
+    with pytest.raises(offer.TaskError, match=message):
+        walk_task(env)
+
+
+def test_features_and_policy_must_agree():
+    with pytest.raises(offer.TaskError, match="features have dim 2 but the policy 7"):
+        walk_task(policy=LinearSoftmax(7, 2))
+    with pytest.raises(offer.TaskError, match="envvars must be an offer.envvars.Product"):
+        walk_task(envvars=Bernoulli(0.1))
+
+
+TASK_FILE = """
+    from tests.test_user_tasks import walk_task
+
+    def make_task():
+        return walk_task()
+
+    def not_a_task():
+        return 42
+
+    def broken():
+        raise RuntimeError("the simulator is not installed")
+
+    VALUE = 3
+"""
+
+
+@pytest.fixture
+def task_file(tmp_path, monkeypatch):
+    monkeypatch.syspath_prepend(str(pytest.importorskip("pathlib").Path(__file__).parent.parent))
+    path = tmp_path / "my_tasks.py"
+    path.write_text(textwrap.dedent(TASK_FILE))
+    return path
+
+
+def test_load_from_a_file_and_a_module(task_file):
+    assert offer.load_task(f"{task_file}:make_task").name == "walk"
+    assert offer.load_task("tests.test_user_tasks:walk_task").name == "walk"
+    assert offer.load_task("robot-arm").name == "robot-arm"
+
+
+@pytest.mark.parametrize(
+    ("spec", "message"),
+    [
+        ("{file}:missing", "has no function 'missing'"),
+        ("{file}:not_a_task", "returned int, not an offer.Task"),
+        ("{file}:broken", "failed: RuntimeError: the simulator is not installed"),
+        ("{file}:VALUE", "is not a function"),
+        ("nowhere/tasks.py:make_task", "task file nowhere/tasks.py does not exist"),
+        ("no_such_module_xyz:make_task", "importing module no_such_module_xyz failed"),
+        ("no-such-task", "unknown task 'no-such-task'"),
+    ],
+)
+def test_load_errors_are_one_line(task_file, spec, message, capsys):
+    spec = spec.format(file=task_file)
+    with pytest.raises(offer.TaskError, match=message):
+        offer.load_task(spec)
+    assert main(["run", spec, "--runs", "1", "--episodes", "10", "--eval-every", "10"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("offer: error:")
+
+
+def test_cli_runs_a_task_file(task_file, tmp_path, capsys):
+    out = tmp_path / "res"
+    code = main(
+        [
+            "run",
+            f"{task_file}:make_task",
+            "--runs",
+            "2",
+            "--episodes",
+            "20",
+            "--eval-every",
+            "10",
+            "--out",
+            str(out),
+        ]
+    )
+    assert code == 0
+    results = offer.load_results(out)
+    assert results["config"]["task"] == "walk"
+    assert set(results["curves"]["algo"]) == {"offer", "pg"}
+    assert "eval_se" in results["curves"] and "eval_se" in results["summary"]["pg"]["penalty"]
+
+
+def test_entry_point_tasks_are_listed_and_made(monkeypatch, capsys):
+    import sys
+    from importlib.metadata import EntryPoint
+
+    tasks_module = sys.modules["offer.tasks"]  # (offer.tasks is also the function)
+
+    ep = EntryPoint("walk-plugin", "tests.test_user_tasks:walk_task", "offer.tasks")
+    monkeypatch.setattr(tasks_module, "entry_points", lambda group: [ep])
+    assert "walk-plugin" in offer.tasks()
+    assert offer.make("walk-plugin").name == "walk"
+    assert main(["tasks"]) == 0
+    assert "walk-plugin" in capsys.readouterr().out
+
+
+def test_replace_keeps_validating():
+    with pytest.raises(offer.TaskError):
+        replace(walk_task(), env=VectorPenalty())
