@@ -60,7 +60,7 @@ def plot_results(out: str | Path, figure: str | Path | None = None) -> Path:
                 linewidth=2 if what == "combined" else 1.2,
             )
             ax_j.fill_between(
-                steps, np.maximum(mean - se, 1e-9), mean + se, color=colour, alpha=0.15, linewidth=0
+                steps, np.maximum(mean - se, 0.0), mean + se, color=colour, alpha=0.15, linewidth=0
             )
         for i, column in enumerate(qs):
             mean, se = _mean_se(_by_run(curves, algo, column))
@@ -73,8 +73,8 @@ def plot_results(out: str | Path, figure: str | Path | None = None) -> Path:
             )
             ax_q.fill_between(steps, mean - se, mean + se, color=colour, alpha=0.15, linewidth=0)
     runs = np.unique(curves["run"]).size
+    ax_j.set_yscale("symlog", linthresh=1.0)  # log above 1, linear below: penalties reach 0
     ax_j.set(
-        yscale="log",
         xlabel="environment steps (per run)",
         ylabel="average per-episode penalty, original MDP",
         title=f"{task}: mean ± 1 s.e. over {runs} runs (lower is better)",
