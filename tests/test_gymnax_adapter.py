@@ -119,3 +119,19 @@ def test_bad_apply_and_unknown_ids_are_named():
         offer.adapters.gymnax("CartPole-v1", Z, apply=lambda p, z: p.replace(x=z["storm"]))
     with pytest.raises(offer.ConfigError, match="observe"):
         offer.adapters.gymnax("CartPole-v1", Z, apply=cartpole_apply, observe=("wind",))
+
+
+def test_a_bad_apply_in_a_task_file_is_one_line_at_the_cli(tmp_path, capsys):
+    from offer.cli import main
+
+    path = tmp_path / "bad.py"
+    path.write_text(
+        "import offer\n"
+        "from offer.envvars import Bernoulli, Product\n"
+        "def make_task():\n"
+        "    return offer.adapters.gymnax('CartPole-v1', Product(gust=Bernoulli(0.1)),\n"
+        "        apply=lambda p, z: p.replace(force_mag=z['storm']))\n"
+    )
+    assert main(["run", f"{path}:make_task", "--runs", "1"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "apply(params, z) failed" in err and "'storm'" in err
