@@ -1,6 +1,7 @@
 """OFFER: off-environment reinforcement learning (Ciosek & Whiteson, AAAI 2017) in JAX."""
 
 from offer import adapters, envvars
+from offer.adapters import to_gymnasium
 from offer.config import Config, ConfigError
 from offer.loading import load_task
 from offer.results import load_results, save_results
@@ -21,5 +22,6 @@ __all__ = [
     "make_train",
     "save_results",
     "tasks",
+    "to_gymnasium",
     "train",
 ]

@@ -27,4 +27,11 @@ def gymnasium(env_id_or_factory: Any, envvars: Any, apply: Any, **kwargs: Any) -
     return make_task(env_id_or_factory, envvars, apply, **kwargs)
 
 
-__all__ = ["gymnasium", "gymnax"]
+def to_gymnasium(task: Any, seed: int | None = None) -> Any:
+    """A JAX task as a ``gymnasium.Env``; see ``offer.adapters.export.to_gymnasium``."""
+    from offer.adapters.export import to_gymnasium as export
+
+    return export(task, seed)
+
+
+__all__ = ["gymnasium", "gymnax", "to_gymnasium"]

@@ -18,9 +18,10 @@ def importance_weight(log_p: jax.Array, log_f: jax.Array) -> jax.Array:
 
 
 def logit(q: float | np.ndarray) -> np.ndarray:
-    """Inverse of the sigmoid, for probabilities strictly inside (0, 1)."""
+    """Inverse of the sigmoid (+-inf at probabilities 0 and 1)."""
     q = np.asarray(q, dtype=np.float64)
-    return np.log(q) - np.log1p(-q)
+    with np.errstate(divide="ignore"):
+        return np.log(q) - np.log1p(-q)
 
 
 class Family(Protocol):
