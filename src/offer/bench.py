@@ -3,6 +3,13 @@
 Counting: ``env_steps`` are the steps the learner used, i.e. steps taken before each training
 episode ended (padding of a fixed-length loop and evaluation episodes are not counted). Compile
 time is measured separately (ahead-of-time ``lower().compile()``) and excluded from rates.
+
+The Gymnasium adapter's rows (``bench_host``) time ``rollout_batch`` of B episodes of
+CartPole-v1 stepped on the host (theta = 0, a uniform random policy; steps counted by the mask;
+the first call, which compiles, is not timed) against the same B sub-environments stepped raw
+by a ``SyncVectorEnv`` with random actions (SAME_STEP autoreset, so every vector step is B real
+``env.step`` calls). The two alternate in short rounds and the medians are reported, so a busy
+machine slows both alike.
 """
 
 from __future__ import annotations
@@ -25,6 +32,8 @@ from offer.train import make_train, parallel_over_runs, run_keys
 
 RUNS = (1, 8, 48, 256)
 TASK = "mountain-car-unaliased"
+HOST_ENV = "CartPole-v1"
+HOST_BATCHES = (16, 64)
 
 
 def peak_rss_mib() -> float:
@@ -123,14 +132,88 @@ def bench_gymnasium(steps: int) -> dict[str, Any]:
     return {"env_steps_per_s": steps / elapsed, "env_steps": steps}
 
 
+def _host_task() -> Task:
+    """CartPole-v1 through the Gymnasium adapter, a gust flag that strengthens the push."""
+    from offer.adapters import gymnasium as gymnasium_task
+    from offer.envvars import Bernoulli, Product
+
+    def apply(env: Any, z: dict[str, Any]) -> None:
+        env.unwrapped.force_mag = 10.0 + 20.0 * z["gust"]
+
+    return gymnasium_task(HOST_ENV, Product(gust=Bernoulli(0.5)), apply)
+
+
+def bench_host(
+    batches: tuple[int, ...] = HOST_BATCHES, seconds: float = 4.0, rounds: int = 8
+) -> list[dict[str, Any]] | dict[str, Any]:
+    """The Gymnasium adapter's env steps/s against raw ``SyncVectorEnv`` stepping, per B."""
+    try:
+        import gymnasium
+        from gymnasium.vector import AutoresetMode, SyncVectorEnv
+    except ImportError:
+        return {"note": "gymnasium not installed"}
+    task = _host_task()
+    rows = []
+    for batch in batches:
+        theta = jax.numpy.zeros((batch, task.policy.dim, task.policy.n_actions))
+        z = jax.numpy.asarray(np.arange(batch)[:, None] % 2, jax.numpy.float32)
+        owner = jax.numpy.arange(batch)
+        key = jax.random.PRNGKey(0)
+        start = time.perf_counter()
+        jax.block_until_ready(task.env.rollout_batch(jax.random.split(key, batch), task, theta, z))
+        first_s = time.perf_counter() - start
+        vec = SyncVectorEnv(
+            [lambda: gymnasium.make(HOST_ENV)] * batch, autoreset_mode=AutoresetMode.SAME_STEP
+        )
+        vec.reset(seed=0)
+        rng = np.random.default_rng(0)
+        adapter, raw, rollouts, total = [], [], 0, 0.0
+        # keys as the learner would have them, drawn ahead so that drawing them is not timed
+        all_keys = np.asarray(jax.random.split(key, 4096 * batch)).reshape(4096, batch, -1)
+        for _ in range(rounds):
+            steps, start = 0.0, time.perf_counter()
+            while time.perf_counter() - start < seconds / rounds / 2:
+                keys = all_keys[(rollouts + 1) % len(all_keys)]
+                traj = task.env.rollout_batch(keys, task, theta, z, owner)
+                steps += float(np.asarray(traj.mask).sum())
+                rollouts += 1
+            adapter.append(steps / (time.perf_counter() - start))
+            total += steps
+            actions = rng.integers(2, size=(4096, batch))
+            n, start = 0, time.perf_counter()
+            while time.perf_counter() - start < seconds / rounds / 2:
+                vec.step(actions[n % len(actions)])
+                n += 1
+            raw.append(n * batch / (time.perf_counter() - start))
+        vec.close()
+        a, b = float(np.median(adapter)), float(np.median(raw))
+        rows.append(
+            {
+                "env": HOST_ENV,
+                "batch": batch,
+                "adapter_steps_per_s": a,
+                "raw_steps_per_s": b,
+                "overhead": b / a,
+                "rollouts": rollouts,
+                "mean_episode_steps": total / (rollouts * batch),
+                "first_call_s": first_s,
+            }
+        )
+    task.env.close()
+    return rows
+
+
 def run_benchmark(
     runs: tuple[int, ...] = RUNS,
     episodes: int = 250,
     numpy_seconds: float = 20.0,
     gym_steps: int = 200_000,
     log=print,
+    host_batches: tuple[int, ...] = HOST_BATCHES,
+    host_seconds: float = 4.0,
 ) -> dict[str, Any]:
-    """The whole benchmark: OFFER at each runs value, then both peers; returns the table."""
+    """The whole benchmark: OFFER at each runs value, both peers, then the Gymnasium adapter
+    against raw Gymnasium (``bench_host``; no rows if ``host_batches`` is empty)."""
     task = make(TASK)
     config = Config(episodes=episodes, eval_every=min(episodes, Config().eval_every)).validated()
     rows = []
@@ -139,6 +222,12 @@ def run_benchmark(
         log(f"  runs {r:>4}: {rows[-1]['env_steps_per_s']:.3g} steps/s")
     numpy_peer = bench_numpy(task, config, numpy_seconds)
     gym_peer = bench_gymnasium(gym_steps)
+    host = bench_host(host_batches, host_seconds) if host_batches else []
+    for row in host if isinstance(host, list) else []:
+        log(
+            f"  gymnasium adapter B={row['batch']}: {row['adapter_steps_per_s']:.3g} steps/s "
+            f"(raw {row['raw_steps_per_s']:.3g})"
+        )
     ref = next((row for row in rows if row["runs"] == 48), rows[-1])
     ratios = {"vs_numpy": ref["env_steps_per_s"] / numpy_peer["env_steps_per_s"]}
     if gym_peer["env_steps_per_s"]:
@@ -154,6 +243,7 @@ def run_benchmark(
         "ratios": ratios,
         "eval_share": ref["eval_share"],
         "eval_every": config.eval_every,
+        "gymnasium_adapter": host,
     }
 
 
@@ -186,6 +276,25 @@ def format_table(result: dict[str, Any]) -> str:
         f"evaluation share of training time (every {result['eval_every']} episodes): "
         f"{result['eval_share']:.1%}",
     ]
+    host = result.get("gymnasium_adapter", [])
+    if isinstance(host, dict):
+        lines += ["", f"Gymnasium adapter: {host['note']}"]
+    elif host:
+        lines += [
+            "",
+            f"Gymnasium adapter on {host[0]['env']} (theta = 0, compile excluded) against raw "
+            "SyncVectorEnv stepping with random actions",
+            "",
+            "| B episodes | adapter env steps/s | raw env steps/s | raw / adapter | "
+            "mean episode steps |",
+            "|---:|---:|---:|---:|---:|",
+        ]
+        for row in host:
+            lines.append(
+                f"| {row['batch']} | {row['adapter_steps_per_s']:,.0f} | "
+                f"{row['raw_steps_per_s']:,.0f} | {row['overhead']:.2f}x | "
+                f"{row['mean_episode_steps']:.1f} |"
+            )
     return "\n".join(lines)
 
 

@@ -138,6 +138,7 @@ class Linear:
             np.asarray(high, np.float64).reshape(-1),
         )
         finite = bounded(low) & bounded(high) & (high > low)
+        low, high = np.where(finite, low, -1.0), np.where(finite, high, 1.0)
         center = np.where(finite, (low + high) / 2, 0.0)
         scale = np.where(finite, (high - low) / 2, 1.0)
         return cls(tuple(center.tolist()), tuple(scale.tolist()), copies)

@@ -1,8 +1,10 @@
 """A diagonal Normal variable (wind, a wall's position): proposal N(mu, diag(sigma^2)).
 
 psi = (mu, log sigma), each of the variable's shape, laid end to end. The proposal's std is kept
-in [std, 4 std] and its mean within mean +- 6 std (``project``): a proposal at least as wide as p
-keeps w = p/f bounded (assumption 1 and bounded weights, the analogue of ``q_min``). OFFER starts
+in [std, 4 std] and its mean within mean +- 6 std (``project``), so f > 0 everywhere (assumption
+1). A proposal wider than p keeps w = p/f bounded; at sigma = std with the mean shifted by d, w is
+unbounded in the far tail but its second moment E_f[w^2] = exp(d^2/std^2) stays finite (at most
+e^36 per entry at the 6-std limit), so the estimator's variance is finite. OFFER starts
 from mu = mean and sigma = 2 std (``psi_init``), wide enough to sample the thin tails, as a flag's
 proposal starts at 0.5 rather than at p.
 
