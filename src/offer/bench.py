@@ -34,6 +34,7 @@ RUNS = (1, 8, 48, 256)
 TASK = "mountain-car-unaliased"
 HOST_ENV = "CartPole-v1"
 HOST_BATCHES = (16, 64)
+GYMNAX_BATCH = 1024
 
 
 def peak_rss_mib() -> float:
@@ -203,6 +204,63 @@ def bench_host(
     return rows
 
 
+def bench_gymnax(batch: int = GYMNAX_BATCH, repeats: int = 5) -> dict[str, Any]:
+    """The gymnax adapter's rollout of ``batch`` CartPole-v1 episodes (theta = 0) against raw
+    gymnax: ``step`` (with its auto-reset) vmapped over ``batch`` envs in a jitted scan of
+    ``max_steps`` steps with random actions. Both count real env steps; compile excluded."""
+    try:
+        import gymnax
+    except ImportError:
+        return {"note": "gymnax not installed"}
+    from offer.adapters import gymnax as gymnax_task
+    from offer.envvars import Bernoulli, Product
+    from offer.rollout import rollout_batch
+
+    task = gymnax_task(
+        "CartPole-v1",
+        Product(gust=Bernoulli(0.5)),
+        apply=lambda params, z: params.replace(force_mag=10.0 + 20.0 * z["gust"]),
+    )
+    theta = jax.numpy.zeros((batch, task.policy.dim, task.policy.n_actions))
+    z = jax.numpy.asarray(np.arange(batch)[:, None] % 2, jax.numpy.float32)
+    adapter = jax.jit(lambda k: jax.numpy.sum(rollout_batch(k, task, theta, z).mask))
+    env, params = gymnax.make("CartPole-v1")
+    horizon = task.env.max_steps
+
+    def raw(key: jax.Array) -> jax.Array:
+        keys = jax.random.split(key, batch)
+        _, state = jax.vmap(env.reset, (0, None))(keys, params)
+
+        def body(state, k):
+            k_act, k_step = jax.random.split(k)
+            action = jax.random.randint(k_act, (batch,), 0, 2)
+            step_keys = jax.random.split(k_step, batch)
+            _, state, reward, _, _, _ = jax.vmap(env.step, (0, 0, 0, None))(
+                step_keys, state, action, params
+            )
+            return state, jax.numpy.sum(reward)
+
+        _, rewards = jax.lax.scan(body, state, jax.random.split(key, horizon))
+        return jax.numpy.sum(rewards)  # returned so that no step can be optimised away
+
+    out: dict[str, Any] = {"env": "CartPole-v1", "batch": batch}
+    cases = (
+        ("adapter", adapter, lambda r: jax.random.split(jax.random.PRNGKey(r), batch)),
+        ("raw", jax.jit(raw), jax.random.PRNGKey),
+    )
+    for name, fn, make_arg in cases:
+        compiled = fn.lower(make_arg(1)).compile()
+        times, steps = [], []
+        for r in range(repeats):
+            arg = make_arg(2 + r)
+            start = time.perf_counter()
+            value = jax.block_until_ready(compiled(arg))
+            times.append(time.perf_counter() - start)
+            steps.append(int(value) if name == "adapter" else batch * horizon)
+        out[f"{name}_steps_per_s"] = float(np.median(np.array(steps) / np.array(times)))
+    return out
+
+
 def run_benchmark(
     runs: tuple[int, ...] = RUNS,
     episodes: int = 250,
@@ -223,6 +281,12 @@ def run_benchmark(
     numpy_peer = bench_numpy(task, config, numpy_seconds)
     gym_peer = bench_gymnasium(gym_steps)
     host = bench_host(host_batches, host_seconds) if host_batches else []
+    gymnax_row = bench_gymnax() if host_batches else {}
+    if "adapter_steps_per_s" in gymnax_row:
+        log(
+            f"  gymnax adapter: {gymnax_row['adapter_steps_per_s']:.3g} steps/s "
+            f"(raw gymnax {gymnax_row['raw_steps_per_s']:.3g})"
+        )
     for row in host if isinstance(host, list) else []:
         log(
             f"  gymnasium adapter B={row['batch']}: {row['adapter_steps_per_s']:.3g} steps/s "
@@ -244,6 +308,7 @@ def run_benchmark(
         "eval_share": ref["eval_share"],
         "eval_every": config.eval_every,
         "gymnasium_adapter": host,
+        "gymnax_adapter": gymnax_row,
     }
 
 
@@ -295,6 +360,17 @@ def format_table(result: dict[str, Any]) -> str:
                 f"{row['raw_steps_per_s']:,.0f} | {row['overhead']:.2f}x | "
                 f"{row['mean_episode_steps']:.1f} |"
             )
+    gx = result.get("gymnax_adapter", {})
+    if "note" in gx:
+        lines += ["", f"gymnax adapter: {gx['note']}"]
+    elif gx:
+        lines += [
+            "",
+            f"gymnax adapter on {gx['env']}, {gx['batch']} episodes (theta = 0): "
+            f"{gx['adapter_steps_per_s']:,.0f} env steps/s against raw gymnax (vmapped step, "
+            f"random actions, auto-reset) {gx['raw_steps_per_s']:,.0f} "
+            f"({gx['raw_steps_per_s'] / gx['adapter_steps_per_s']:.2f}x)",
+        ]
     return "\n".join(lines)
 
 
