@@ -5,7 +5,8 @@ episode ended (padding of a fixed-length loop and evaluation episodes are not co
 time is measured separately (ahead-of-time ``lower().compile()``) and excluded from rates.
 
 The Gymnasium adapter's rows (``bench_host``) time ``rollout_batch`` of B episodes of
-CartPole-v1 stepped on the host (theta = 0, a uniform random policy; steps counted by the mask;
+CartPole-v1 (ragged: a random policy drops the pole after 10 to 100 steps) and Pendulum-v1
+(always 200 steps) stepped on the host (theta = 0; steps counted by the mask;
 the first call, which compiles, is not timed) against the same B sub-environments stepped raw
 by a ``SyncVectorEnv`` with random actions (SAME_STEP autoreset, so every vector step is B real
 ``env.step`` calls). The two alternate in short rounds and the medians are reported, so a busy
@@ -14,6 +15,7 @@ machine slows both alike.
 
 from __future__ import annotations
 
+import itertools
 import json
 import os
 import platform
@@ -32,7 +34,7 @@ from offer.train import make_train, parallel_over_runs, run_keys
 
 RUNS = (1, 8, 48, 256)
 TASK = "mountain-car-unaliased"
-HOST_ENV = "CartPole-v1"
+HOST_ENVS = ("CartPole-v1", "Pendulum-v1")  # ragged episodes (random policy), fixed length
 HOST_BATCHES = (16, 64)
 GYMNAX_BATCH = 1024
 
@@ -133,29 +135,32 @@ def bench_gymnasium(steps: int) -> dict[str, Any]:
     return {"env_steps_per_s": steps / elapsed, "env_steps": steps}
 
 
-def _host_task() -> Task:
-    """CartPole-v1 through the Gymnasium adapter, a gust flag that strengthens the push."""
+def _host_task(env_id: str) -> Task:
+    """``env_id`` through the Gymnasium adapter, with a gust flag that changes its physics."""
     from offer.adapters import gymnasium as gymnasium_task
     from offer.envvars import Bernoulli, Product
 
     def apply(env: Any, z: dict[str, Any]) -> None:
-        env.unwrapped.force_mag = 10.0 + 20.0 * z["gust"]
+        if env_id == "CartPole-v1":
+            env.unwrapped.force_mag = 10.0 + 20.0 * z["gust"]
+        else:
+            env.unwrapped.m = 1.0 + z["gust"]
 
-    return gymnasium_task(HOST_ENV, Product(gust=Bernoulli(0.5)), apply)
+    return gymnasium_task(env_id, Product(gust=Bernoulli(0.5)), apply)
 
 
 def bench_host(
     batches: tuple[int, ...] = HOST_BATCHES, seconds: float = 4.0, rounds: int = 8
 ) -> list[dict[str, Any]] | dict[str, Any]:
-    """The Gymnasium adapter's env steps/s against raw ``SyncVectorEnv`` stepping, per B."""
+    """The Gymnasium adapter's env steps/s against raw ``SyncVectorEnv`` stepping, per env, B."""
     try:
         import gymnasium
         from gymnasium.vector import AutoresetMode, SyncVectorEnv
     except ImportError:
         return {"note": "gymnasium not installed"}
-    task = _host_task()
     rows = []
-    for batch in batches:
+    for env_id, batch in itertools.product(HOST_ENVS, batches):
+        task = _host_task(env_id)
         theta = jax.numpy.zeros((batch, task.policy.dim, task.policy.n_actions))
         z = jax.numpy.asarray(np.arange(batch)[:, None] % 2, jax.numpy.float32)
         owner = jax.numpy.arange(batch)
@@ -164,13 +169,15 @@ def bench_host(
         jax.block_until_ready(task.env.rollout_batch(jax.random.split(key, batch), task, theta, z))
         first_s = time.perf_counter() - start
         vec = SyncVectorEnv(
-            [lambda: gymnasium.make(HOST_ENV)] * batch, autoreset_mode=AutoresetMode.SAME_STEP
+            [lambda env_id=env_id: gymnasium.make(env_id)] * batch,
+            autoreset_mode=AutoresetMode.SAME_STEP,
         )
         vec.reset(seed=0)
-        rng = np.random.default_rng(0)
+        vec.action_space.seed(0)
+        actions = [vec.action_space.sample() for _ in range(256)]
         adapter, raw, rollouts, total = [], [], 0, 0.0
         # keys as the learner would have them, drawn ahead so that drawing them is not timed
-        all_keys = np.asarray(jax.random.split(key, 4096 * batch)).reshape(4096, batch, -1)
+        all_keys = np.asarray(jax.random.split(key, 1024 * batch)).reshape(1024, batch, -1)
         for _ in range(rounds):
             steps, start = 0.0, time.perf_counter()
             while time.perf_counter() - start < seconds / rounds / 2:
@@ -180,17 +187,17 @@ def bench_host(
                 rollouts += 1
             adapter.append(steps / (time.perf_counter() - start))
             total += steps
-            actions = rng.integers(2, size=(4096, batch))
             n, start = 0, time.perf_counter()
             while time.perf_counter() - start < seconds / rounds / 2:
                 vec.step(actions[n % len(actions)])
                 n += 1
             raw.append(n * batch / (time.perf_counter() - start))
         vec.close()
+        task.env.close()
         a, b = float(np.median(adapter)), float(np.median(raw))
         rows.append(
             {
-                "env": HOST_ENV,
+                "env": env_id,
                 "batch": batch,
                 "adapter_steps_per_s": a,
                 "raw_steps_per_s": b,
@@ -200,7 +207,6 @@ def bench_host(
                 "first_call_s": first_s,
             }
         )
-    task.env.close()
     return rows
 
 
@@ -347,16 +353,16 @@ def format_table(result: dict[str, Any]) -> str:
     elif host:
         lines += [
             "",
-            f"Gymnasium adapter on {host[0]['env']} (theta = 0, compile excluded) against raw "
-            "SyncVectorEnv stepping with random actions",
+            "Gymnasium adapter (theta = 0, compile excluded) against raw SyncVectorEnv "
+            "stepping with random actions",
             "",
-            "| B episodes | adapter env steps/s | raw env steps/s | raw / adapter | "
+            "| env | B episodes | adapter env steps/s | raw env steps/s | raw / adapter | "
             "mean episode steps |",
-            "|---:|---:|---:|---:|---:|",
+            "|---|---:|---:|---:|---:|---:|",
         ]
         for row in host:
             lines.append(
-                f"| {row['batch']} | {row['adapter_steps_per_s']:,.0f} | "
+                f"| {row['env']} | {row['batch']} | {row['adapter_steps_per_s']:,.0f} | "
                 f"{row['raw_steps_per_s']:,.0f} | {row['overhead']:.2f}x | "
                 f"{row['mean_episode_steps']:.1f} |"
             )

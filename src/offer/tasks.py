@@ -46,10 +46,10 @@ class Task:
         return replace(self, envvars=self.envvars.with_p(**p))
 
 
-def first_line(err: Exception) -> str:
+def first_line(err: BaseException) -> str:
     """The type and first line of an error's message."""
     text = str(err).strip().splitlines()
-    return f"{type(err).__name__}: {text[0] if text else ''}"
+    return f"{type(err).__name__}: {text[0] if text else ''}".rstrip(": ")
 
 
 def _shape(tree: Any) -> str:

@@ -64,7 +64,7 @@ from offer.config import ConfigError
 from offer.envvars import Product
 from offer.features import TileCoding
 from offer.rollout import Trajectory, episode_noise
-from offer.tasks import Task
+from offer.tasks import Task, first_line
 
 
 class Step(NamedTuple):
@@ -94,11 +94,6 @@ def _carrier(dtype: Any) -> Any:
     if dtype == np.bool_ or np.issubdtype(dtype, np.unsignedinteger):
         return np.dtype(np.uint32)
     return np.dtype(np.int32 if np.issubdtype(dtype, np.integer) else np.float32)
-
-
-def _one_line(err: BaseException) -> str:
-    text = str(err).strip().splitlines()
-    return f"{type(err).__name__}: {text[0] if text else ''}".rstrip(": ")
 
 
 def _name(fn: Any) -> str:
@@ -166,7 +161,7 @@ class GymnasiumEnv:
             self.apply(env, z)
         except Exception as err:  # noqa: BLE001 - reported on one line with the variables
             raise ConfigError(
-                f"{self.label}: apply {_name(self.apply)} raised {_one_line(err)} for z = {z}"
+                f"{self.label}: apply {_name(self.apply)} raised {first_line(err)} for z = {z}"
             ) from err
         obs, _ = env.reset(seed=seed, options={"offer_z": z})
         return obs
@@ -335,7 +330,7 @@ class GymnasiumEnv:
             return float(self.penalty(step))
         except Exception as err:  # noqa: BLE001 - reported on one line with the variables
             raise ConfigError(
-                f"{self.label}: penalty {_name(self.penalty)} raised {_one_line(err)} "
+                f"{self.label}: penalty {_name(self.penalty)} raised {first_line(err)} "
                 f"for z = {step.z}"
             ) from err
 
@@ -376,13 +371,13 @@ def _probe(factory: Callable[[], Any], label: str, is_id: bool) -> Any:
     try:
         env = factory()
     except gymnasium.error.UnregisteredEnv as err:
-        raise ConfigError(f"Gymnasium has no environment {label!r} ({_one_line(err)})") from None
+        raise ConfigError(f"Gymnasium has no environment {label!r} ({first_line(err)})") from None
     except gymnasium.error.Error as err:
-        raise ConfigError(f"Gymnasium could not make {label!r}: {_one_line(err)}") from None
+        raise ConfigError(f"Gymnasium could not make {label!r}: {first_line(err)}") from None
     except Exception as err:
         if is_id:
-            raise ConfigError(f"Gymnasium could not make {label!r}: {_one_line(err)}") from err
-        raise ConfigError(f"the env factory {label} raised {_one_line(err)}") from err
+            raise ConfigError(f"Gymnasium could not make {label!r}: {first_line(err)}") from err
+        raise ConfigError(f"the env factory {label} raised {first_line(err)}") from err
     if not isinstance(env, gymnasium.Env):
         raise ConfigError(
             f"the env factory {label} returned {type(env).__name__}, not a gymnasium.Env"
@@ -493,7 +488,7 @@ def make_task(
             jax.eval_shape(features, jax.ShapeDtypeStruct((width,), jnp.float32))
         except Exception as err:  # noqa: BLE001 - reported on one line
             raise ConfigError(
-                f"{label}: features(obs) failed for obs of shape ({width},): {_one_line(err)}"
+                f"{label}: features(obs) failed for obs of shape ({width},): {first_line(err)}"
             ) from None
     finally:
         env.close()
