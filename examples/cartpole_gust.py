@@ -8,7 +8,7 @@ lean into the gust, but it must first see gusts to learn it. A fall costs the st
 controller must avoid), which makes the gust a *significant* rare event: it dominates the
 expected cost of a policy that cannot handle it.
 
-Run it:  offer run examples/cartpole_gust.py:make_task --runs 16 --episodes 3000
+Run it:  offer run examples/cartpole_gust.py:make_task --runs 16 --episodes 5000
 """
 
 from __future__ import annotations

@@ -327,7 +327,7 @@ MIXED_SMALL = Product(
 
 def test_discrete_strata_enumerate_every_value():
     strata = DISCRETE.strata()
-    assert DISCRETE.n_strata == 6 and DISCRETE.exact and strata.shape == (6, 2)
+    assert DISCRETE.n_strata == 6 and strata.shape == (6, 2)
     assert len({tuple(r) for r in strata}) == 6
     p = DISCRETE.stratum_p()
     np.testing.assert_allclose(p.sum(), 1.0, rtol=1e-12)
@@ -374,7 +374,7 @@ def test_stratum_p_are_the_cells_probabilities():
 
 def test_mixed_strata_are_consistent():
     ev = MIXED_SMALL
-    assert ev.n_strata == 96 and ev.stratified and not ev.exact
+    assert ev.n_strata == 96 and ev.stratified
     strata = ev.strata()
     assert strata.shape == (96, 4)
     index = jax.jit(jax.vmap(ev.stratum_index))(jnp.asarray(strata))
@@ -433,13 +433,37 @@ def test_mixed_product_stratified_sampling_is_unbiased():
         _check_stratified(values, p, exact, what)
 
 
+def test_beyond_max_strata_only_the_discrete_values_are_strata():
+    """MIXED's cells would make 3456 strata: its 6 discrete values are the strata and the
+    continuous members are drawn from p within each; the stratified estimate stays unbiased."""
+    assert MIXED.stratified and MIXED.n_strata == 6
+    assert MIXED.stratum_names() == (
+        "payload=0",
+        "gust+payload=0",
+        "payload=1",
+        "gust+payload=1",
+        "payload=2",
+        "gust+payload=2",
+    )
+    z, p = _stratified(MIXED, 2000, 22)
+    gust, payload, wind, strength = (z[:, :, i] for i in range(4))
+    e_s2 = 1.0 * 2.0 / (6.0 * 7.0)  # E strength^2 for Beta(1, 5)
+    for values, exact, what in (
+        (wind**2 + strength, 1.0 + 1.0 / 6.0, "wind^2 + strength"),
+        ((payload == 2) * np.exp(wind), 0.1 * math.exp(0.5), "[payload=2] e^wind"),
+        ((1 - gust) * strength**2 * np.cos(wind), 0.99 * e_s2 * math.exp(-0.5), "cos"),
+    ):
+        _check_stratified(values, p, exact, what)
+    index = jax.vmap(MIXED.stratum_index)(jnp.asarray(z.reshape(-1, 4), jnp.float32))
+    np.testing.assert_array_equal(index, np.repeat(np.arange(6), 2000))
+
+
 def test_products_beyond_max_strata_draw_from_p():
     ev = Product(w=Normal(0.0, 1.0, shape=(2,)))
     assert ev.members["w"].n_strata == 576 > MAX_STRATA
-    assert ev.n_strata == 1 and not ev.stratified and not ev.exact
+    assert ev.n_strata == 1 and not ev.stratified
     np.testing.assert_array_equal(ev.stratum_p(), [1.0])
     assert ev.stratum_names() == ("all",)
-    assert MIXED.n_strata == 1 and not MIXED.stratified
     keys = jax.random.split(jax.random.PRNGKey(8), N_SAMPLES)
     z = np.asarray(jax.vmap(ev.stratum_sample, (0, None))(keys, jnp.asarray(0)), np.float64)
     assert int(ev.stratum_index(jnp.asarray(z[0]))) == 0
@@ -480,7 +504,7 @@ def _agree(estimate, exact, exact_var=0.0):
 
 def test_weighted_mean_is_unbiased_by_exact_enumeration():
     ev = SMALL
-    assert ev.n_strata == 6 and ev.exact
+    assert ev.n_strata == 6
     psi = ev.project(
         jnp.asarray([*np.log([0.2, 0.3, 0.5]), scipy.special.logit(0.6)], jnp.float32), 1e-3
     )

@@ -101,7 +101,10 @@ def test_custom_penalty_sees_z_and_the_transition():
 
 
 def test_trains_fully_jitted_and_reports_the_product():
-    task = offer.adapters.gymnax("CartPole-v1", Z, apply=cartpole_apply)
+    def steps_lost(step):
+        return jnp.where(step.done, 500.0 - step.next_state.time, 0.0)
+
+    task = offer.adapters.gymnax("CartPole-v1", Z, apply=cartpole_apply, penalty=steps_lost)
     config = offer.Config(episodes=20, eval_every=10, eval_episodes=2)
     curves = offer.train(task, config, runs=2)
     assert curves.penalty.shape == (2, 3)

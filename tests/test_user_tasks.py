@@ -93,7 +93,7 @@ class MatrixObservation(Walk):
     [
         (NoObservation(), "no method\\(s\\) observation"),
         (VectorPenalty(), "penalty must be a scalar, got shape \\(3,\\)"),
-        (GrowingState(), "state shaped like reset's"),
+        (GrowingState(), "a state of reset's shapes and dtypes"),
         (WrongZ(), "env.reset\\(key, z\\) with z of shape \\(1,\\) failed"),
         (MatrixObservation(), "observation\\(state\\) must return a vector"),
         (Walk(max_steps=0), "max_steps must be an int >= 1"),
@@ -197,6 +197,47 @@ def test_entry_point_tasks_are_listed_and_made(monkeypatch, capsys):
     assert offer.make("walk-plugin").name == "walk"
     assert main(["tasks"]) == 0
     assert "walk-plugin" in capsys.readouterr().out
+
+
+class Reward(Walk):
+    """The same walk with a reward (negative penalty) per step."""
+
+    def step(self, key, state, action):
+        s, p, d = super().step(key, state, action)
+        return s, -p, d
+
+
+def test_negative_penalties_are_warned_about():
+    with pytest.warns(UserWarning, match="non-negative penalties"):
+        offer.train(walk_task(Reward()), offer.Config(episodes=10, eval_every=10), runs=1)
+
+
+class IntState(Walk):
+    def reset(self, key, z):
+        return S(jnp.zeros((1,), jnp.int32), z, jnp.array(False))
+
+
+def test_a_state_whose_dtype_changes_is_named():
+    with pytest.raises(offer.TaskError, match="int32\\[1\\].*float32\\[1\\]"):
+        walk_task(IntState())
+
+
+def test_features_must_return_a_pair():
+    class One(Linear):
+        def __call__(self, obs):
+            return super().__call__(obs)[0]
+
+    with pytest.raises(offer.TaskError, match="must return \\(indices, values\\)"):
+        walk_task(features=One((0.0,), (3.0,)))
+
+
+def test_a_task_file_may_import_its_siblings(tmp_path):
+    (tmp_path / "sibling_env_xyz.py").write_text("from tests.test_user_tasks import walk_task\n")
+    path = tmp_path / "uses_sibling.py"
+    path.write_text(
+        "def make_task():\n    import sibling_env_xyz\n    return sibling_env_xyz.walk_task()\n"
+    )
+    assert offer.load_task(f"{path}:make_task").name == "walk"
 
 
 def test_replace_keeps_validating():

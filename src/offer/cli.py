@@ -8,6 +8,7 @@ import os
 import re
 import sys
 import time
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -261,6 +262,7 @@ def use_all_cores() -> None:
 def main(argv: list[str] | None = None) -> int:
     """Entry point; returns the exit status (2 for bad input)."""
     use_all_cores()
+    warnings.formatwarning = lambda message, *_: f"offer: warning: {message}\n"
     try:
         args = build_parser().parse_args(argv)
         args.func(args)

@@ -139,8 +139,7 @@ class Linear:
         )
         finite = bounded(low) & bounded(high) & (high > low)
         low, high = np.where(finite, low, -1.0), np.where(finite, high, 1.0)
-        center = np.where(finite, (low + high) / 2, 0.0)
-        scale = np.where(finite, (high - low) / 2, 1.0)
+        center, scale = (low + high) / 2, (high - low) / 2  # 0 and 1 where unbounded
         return cls(tuple(center.tolist()), tuple(scale.tolist()), copies)
 
     @property

@@ -48,7 +48,7 @@ def task_from(load: Callable[[], Any], where: str) -> Task:
 
 
 def _import_file(path: str) -> Any:
-    """Import a Python file as a module (its directory is put on sys.path for its imports)."""
+    """Import a Python file as a module (its folder is put on sys.path, for its imports)."""
     file = Path(path)
     if not file.is_file():
         raise TaskError(f"task file {path} does not exist")
@@ -58,14 +58,14 @@ def _import_file(path: str) -> Any:
         raise TaskError(f"cannot import {path} as a Python file")
     module = importlib.util.module_from_spec(spec)
     sys.modules[name] = module  # dataclasses look their module up while the file runs
-    sys.path.insert(0, str(file.resolve().parent))
+    folder = str(file.resolve().parent)
+    if folder not in sys.path:  # stays: the task's functions may import siblings when called
+        sys.path.insert(0, folder)
     try:
         spec.loader.exec_module(module)
     except Exception as err:  # noqa: BLE001 - users' code may raise anything
         del sys.modules[name]
         raise TaskError(f"importing {path} failed: {first_line(err)}") from None
-    finally:
-        sys.path.remove(str(file.resolve().parent))
     return module
 
 

@@ -40,7 +40,8 @@ def plot_results(out: str | Path, figure: str | Path | None = None) -> Path:
     algos = list(dict.fromkeys(curves["algo"]))
     strata = [c[len("penalty_") :] for c in curves if c.startswith("penalty_")]
     qs = [c for c in curves if c.startswith("q_")]
-    families = [v["family"] for v in res["config"]["envvars"]["variables"].values()]
+    envvars = res["config"]["envvars"]  # results from before products: one family, no variables
+    families = [v["family"] for v in envvars.get("variables", {"": envvars}).values()]
     probabilities = all(f in ("bernoulli", "categorical") for f in families)
     fig, (ax_j, ax_q) = plt.subplots(1, 2, figsize=(12, 4.5), width_ratios=(2, 1))
     for algo in algos:

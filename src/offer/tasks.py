@@ -56,6 +56,10 @@ def _shape(tree: Any) -> str:
     return str(jax.tree.map(lambda x: tuple(x.shape), tree))
 
 
+def _spec(tree: Any) -> str:
+    return str(jax.tree.map(lambda x: f"{x.dtype}{list(x.shape)}", tree))
+
+
 def validate(task: Task) -> None:
     """Check a task's environment, variables, features and policy fit; raise ``TaskError``.
 
@@ -71,6 +75,11 @@ def validate(task: Task) -> None:
     steps = getattr(env, "max_steps", None)
     if not isinstance(steps, int | np.integer) or steps < 1:
         raise TaskError(f"{where}: env.max_steps must be an int >= 1, got {steps!r}")
+    dims = getattr(feats, "dim", None), getattr(policy, "dim", None)
+    if not all(isinstance(d, int | np.integer) for d in dims):
+        raise TaskError(f"{where}: features and policy need an int `dim`, got {dims}")
+    if dims[0] != dims[1]:
+        raise TaskError(f"{where}: features have dim {dims[0]} but the policy {dims[1]}")
     if getattr(env, "host", False):
         if not callable(getattr(env, "rollout_batch", None)):
             raise TaskError(f"{where}: a host environment needs a rollout_batch method")
@@ -78,8 +87,6 @@ def validate(task: Task) -> None:
     missing = [m for m in ("reset", "step", "observation") if not callable(getattr(env, m, None))]
     if missing:
         raise TaskError(f"{where}: the environment has no method(s) {', '.join(missing)}")
-    if feats.dim != policy.dim:
-        raise TaskError(f"{where}: features have dim {feats.dim} but the policy {policy.dim}")
     key = jax.random.PRNGKey(0)
     z = jax.ShapeDtypeStruct((ev.size,), jnp.float32)
 
@@ -98,7 +105,10 @@ def validate(task: Task) -> None:
         raise TaskError(
             f"{where}: env.observation(state) must return a vector of shape (n,), got {_shape(obs)}"
         )
-    idx, val = attempt(f"features(obs) with obs of shape {obs.shape}", feats, obs)
+    out = attempt(f"features(obs) with obs of shape {obs.shape}", feats, obs)
+    if not (isinstance(out, tuple) and len(out) == 2):
+        raise TaskError(f"{where}: features(obs) must return (indices, values), got {out}")
+    idx, val = out
     if idx.shape != val.shape or len(idx.shape) != 1 or not jnp.issubdtype(idx.dtype, jnp.integer):
         raise TaskError(
             f"{where}: features(obs) must return int indices and values of one shape (k,), got "
@@ -106,7 +116,7 @@ def validate(task: Task) -> None:
         )
     noise = attempt("policy.noise(key, 1)", lambda k: policy.noise(k, 1), key)
     theta = attempt("policy.init()", policy.init)
-    action, _ = attempt(
+    acted = attempt(
         "policy.act(theta, idx, val, noise)",
         policy.act,
         theta,
@@ -114,6 +124,9 @@ def validate(task: Task) -> None:
         val,
         jax.ShapeDtypeStruct(noise.shape[1:], noise.dtype),
     )
+    if not (isinstance(acted, tuple) and len(acted) == 2):
+        raise TaskError(f"{where}: policy.act must return (action, dist), got {acted}")
+    action = acted[0]
     out = attempt(
         f"env.step(key, state, action) with action {_shape(action)}", env.step, key, state, action
     )
@@ -121,13 +134,13 @@ def validate(task: Task) -> None:
         raise TaskError(f"{where}: env.step must return (state, penalty, done)")
     new, penalty, new_done = out
     same = jax.tree.structure(new) == jax.tree.structure(state) and all(
-        a.shape == b.shape
+        (a.shape, a.dtype) == (b.shape, b.dtype)
         for a, b in zip(jax.tree.leaves(new), jax.tree.leaves(state), strict=True)
     )
     if not same:
         raise TaskError(
-            f"{where}: env.step must return a state shaped like reset's: {_shape(state)}, got "
-            f"{_shape(new)}"
+            f"{where}: env.step must return a state of reset's shapes and dtypes: "
+            f"{_spec(state)}, got {_spec(new)}"
         )
     if getattr(penalty, "shape", None) != ():
         raise TaskError(

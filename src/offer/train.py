@@ -12,6 +12,7 @@ optimisation with f = p fixed (so w = 1) and no secondary optimisation.
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, NamedTuple
@@ -260,6 +261,14 @@ def train(
         chunk, _ = parallel_over_runs(trainer.chunk, states, devices)
     state, first = evaluate(states)
     points = [jax.device_get(first)]
+    if np.any(points[0].penalty < 0):
+        warnings.warn(
+            f"{task.name}: the initial policy's expected penalty is negative "
+            f"({float(points[0].penalty.min()):.4g}); Alg. 4's curvature estimate needs "
+            "non-negative penalties (costs), so its steps may go the wrong way: give the task "
+            "a penalty that is a cost (see docs/your-own-simulator.md)",
+            stacklevel=2,
+        )
     for c in range(config.episodes // config.eval_every):
         state, point = chunk(state)
         points.append(jax.device_get(point))

@@ -10,7 +10,7 @@ import numpy as np
 
 from offer.config import ConfigError
 from offer.envvars import Product
-from offer.features import MAX_TILES, Linear, TileCoding, bounded, tile_coding_from_bounds
+from offer.features import Linear, TileCoding, bounded, tile_coding_from_bounds
 from offer.policies import LinearGaussian, LinearSoftmax
 
 SIGMA_FRACTION = 0.25  # default Gaussian exploration: a quarter of the action range's half-width
@@ -42,12 +42,10 @@ def observed_index(envvars: Product, observe: tuple[str, ...], z: jax.Array) -> 
 def default_features(low: np.ndarray, high: np.ndarray, copies: int) -> TileCoding | Linear:
     """Tile coding over the observation bounds where all are finite (and not too many tiles),
     else dense normalised features; ``copies`` per joint value of the observed variables."""
-    low, high = np.asarray(low, np.float64).reshape(-1), np.asarray(high, np.float64).reshape(-1)
-    if np.all(bounded(low) & bounded(high)):
-        coding = TileCoding(tuple(low.tolist()), tuple(high.tolist()), copies=copies)
-        if coding.dim <= MAX_TILES:
-            return tile_coding_from_bounds(low, high, copies=copies)
-    return Linear.from_bounds(low, high, copies=copies)
+    try:
+        return tile_coding_from_bounds(low, high, copies=copies)
+    except ValueError:  # an unbounded entry, or too many tiles
+        return Linear.from_bounds(low, high, copies=copies)
 
 
 def default_policy(dim: int, space: Any) -> LinearSoftmax | LinearGaussian:

@@ -8,12 +8,16 @@ that is drawn with one key and evaluated as one vector (many flags are the commo
 
 Strata are the cartesian product of the members' strata, member 0 varying fastest: exact
 enumeration when every member is discrete, stratified Monte Carlo where continuous members are
-present. When the product would have more than ``MAX_STRATA`` (256) strata, the product has one
-stratum and evaluation draws z from p (plain Monte Carlo, with its standard error reported).
+present. Where that would make more than ``MAX_STRATA`` (256) strata, the continuous members lose
+their cells (z is drawn from p for them) and only the discrete values are strata; if those alone
+are more than ``MAX_STRATA``, the product has one stratum and evaluation draws all of z from p
+(plain Monte Carlo). Either way its standard error is reported; note that plain Monte Carlo
+rarely sees a rare event, and its standard error is then an underestimate.
 """
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import jax
@@ -56,9 +60,15 @@ class Product:
         self._flag_psi = np.array([self._psi[n].start for n in flags], np.int32)
         self._flag_p = np.array([members[n].p for n in flags], np.float32)
         self._others = [n for n in members if n not in flags]
-        counts = [m.n_strata for m in members.values()]
-        self._counts = np.array(counts, np.int64)
-        self.stratified = int(np.prod(self._counts.astype(float))) <= MAX_STRATA
+        # continuous members lose their cells (z ~ p within them) when the full product would
+        # exceed MAX_STRATA; with too many discrete values too, there is one stratum
+        full = math.prod(m.n_strata for m in members.values())
+        discrete = math.prod(m.n_strata for m in members.values() if not m.continuous)
+        self._cells = full <= MAX_STRATA
+        self.stratified = self._cells or 1 < discrete <= MAX_STRATA
+        self._counts = [
+            m.n_strata if self._cells or not m.continuous else 1 for m in members.values()
+        ]
 
     def __repr__(self) -> str:
         return "Product(" + ", ".join(f"{n}={m!r}" for n, m in self.members.items()) + ")"
@@ -77,11 +87,6 @@ class Product:
     def psi_size(self) -> int:
         """Length of the flat psi."""
         return sum(m.psi_size for m in self.members.values())
-
-    @property
-    def exact(self) -> bool:
-        """Whether evaluation over the strata is exact (every member discrete, stratified)."""
-        return self.stratified and not any(m.continuous for m in self.members.values())
 
     # --- the distributions -------------------------------------------------------------------
 
@@ -207,12 +212,15 @@ class Product:
 
     @property
     def n_strata(self) -> int:
-        """Number of strata (1 beyond ``MAX_STRATA``: plain Monte Carlo)."""
-        return int(np.prod(self._counts)) if self.stratified else 1
+        """Number of strata (see the module docstring)."""
+        return math.prod(self._counts) if self.stratified else 1
 
-    def _member_strata(self, s: jax.Array) -> list[jax.Array]:
-        strides = np.concatenate([[1], np.cumprod(self._counts)[:-1]])
-        return [(s // int(st)) % int(c) for st, c in zip(strides, self._counts, strict=True)]
+    def _strides(self) -> list[int]:
+        return [math.prod(self._counts[:i]) for i in range(len(self._counts))]
+
+    def _coarse(self, member: Family) -> bool:
+        """Whether a member is one stratum of its own (a continuous one beyond MAX_STRATA)."""
+        return member.continuous and not self._cells
 
     def stratum_sample(self, key: jax.Array, s: jax.Array) -> jax.Array:
         """z drawn from p within stratum s (beyond ``MAX_STRATA``: z ~ p)."""
@@ -220,34 +228,40 @@ class Product:
             return self.sample_p(key)
         random = [n for n, m in self.members.items() if m.continuous]
         keys = dict(zip(random, self._keys(key, len(random)) if random else [], strict=True))
-        parts = [
-            m.stratum_sample(keys.get(n, key), s_m)
-            for (n, m), s_m in zip(self.members.items(), self._member_strata(s), strict=True)
-        ]
+        parts = []
+        for (n, m), stride, count in zip(
+            self.members.items(), self._strides(), self._counts, strict=True
+        ):
+            if self._coarse(m):
+                parts.append(m.sample_f(keys[n], m.psi_true()))
+            else:
+                parts.append(m.stratum_sample(keys.get(n, key), (s // stride) % count))
         return jnp.concatenate(parts)
 
     def stratum_p(self) -> np.ndarray:
         """p of every stratum; sums to 1."""
-        if not self.stratified:
-            return np.ones(1)
         p = np.ones(1)
-        for m in self.members.values():
-            p = (m.stratum_p()[:, None] * p[None, :]).reshape(-1)
+        for m in self.members.values() if self.stratified else ():
+            cells = np.ones(1) if self._coarse(m) else m.stratum_p()
+            p = (cells[:, None] * p[None, :]).reshape(-1)
         return p
 
     def stratum_index(self, z: jax.Array) -> jax.Array:
         """Index of the stratum holding z."""
-        if not self.stratified:
-            return jnp.zeros((), jnp.int32)
-        strides = np.concatenate([[1], np.cumprod(self._counts)[:-1]]).astype(np.int32)
-        index = [m.stratum_index(z[self._z[n]]) for n, m in self.members.items()]
-        return sum(int(st) * i for st, i in zip(strides, index, strict=True))
+        index = jnp.zeros((), jnp.int32)
+        for (n, m), stride in zip(self.members.items(), self._strides(), strict=True):
+            if self.stratified and not self._coarse(m):
+                index = index + stride * m.stratum_index(z[self._z[n]])
+        return index
 
     def strata(self) -> np.ndarray:
-        """A representative z of every stratum (its value, or cell midpoints), in order."""
+        """A representative z of every stratum (its value, or cell midpoints), in order; a
+        member without strata of its own is represented by the mean of its cell midpoints."""
         rows = np.zeros((1, 0), np.float32)
         for m in self.members.values():
             v = m.stratum_values()
+            if self._coarse(m) or not self.stratified:
+                v = v.mean(axis=0, keepdims=True)
             rows = np.concatenate(
                 [np.tile(rows, (len(v), 1)), np.repeat(v, len(rows), axis=0)], axis=1
             )
@@ -255,10 +269,10 @@ class Product:
 
     def stratum_names(self) -> tuple[str, ...]:
         """Labels of the strata (``penalty_<label>`` columns): the members' non-empty labels."""
-        if not self.stratified:
+        if self.n_strata == 1:
             return ("all",)
         names: list[tuple[str, ...]] = [()]
         for n, m in self.members.items():
-            labels = m.stratum_labels(n)
+            labels = ("",) if self._coarse(m) else m.stratum_labels(n)
             names = [row + (lab,) for lab in labels for row in names]
         return tuple("+".join(part for part in row if part) or "none" for row in names)
