@@ -51,11 +51,23 @@ def test_offer_moves_the_proposal_towards_rare_events(short_task):
     assert np.all(curves.q[:, -1, 0] > 0.5)
 
 
+def test_any_episode_count_ends_with_an_evaluation(short_task):
+    """episodes need not be a multiple of eval_every: the last evaluation is at the end, and the
+    points before it are those of a run with a multiple (the same seed, the same numbers)."""
+    long = offer.train(short_task, SMALL.replace(episodes=SMALL.eval_every * 2 + 7), runs=2)
+    short = offer.train(short_task, SMALL.replace(episodes=SMALL.eval_every * 2), runs=2)
+    e = SMALL.eval_every
+    np.testing.assert_array_equal(long.episode, [0, e, 2 * e, 2 * e + 7])
+    np.testing.assert_array_equal(long.penalty[:, :3], short.penalty)
+    np.testing.assert_array_equal(long.q[:, :3], short.q)
+    assert np.all(long.env_steps[:, 3] > long.env_steps[:, 2])
+    few = offer.train(short_task, SMALL.replace(episodes=3, eval_every=10), runs=1)
+    np.testing.assert_array_equal(few.episode, [0, 3])
+
+
 def test_bad_runs_and_config_are_refused(short_task):
     with pytest.raises(ValueError, match="runs must be >= 1"):
         offer.train(short_task, SMALL, runs=0)
-    with pytest.raises(offer.ConfigError, match="multiple of eval_every"):
-        SMALL.replace(episodes=30)
     with pytest.raises(offer.ConfigError, match="unknown config field"):
         SMALL.replace(learning_rate=1.0)
 

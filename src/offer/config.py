@@ -71,10 +71,6 @@ class Config:
         for name in ("episodes", "batch_size", "eval_every", "eval_episodes"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"{name} must be >= 1, got {getattr(self, name)}")
-        if self.episodes % self.eval_every:
-            raise ConfigError(
-                f"episodes ({self.episodes}) must be a multiple of eval_every ({self.eval_every})"
-            )
         for name in ("alpha", "alpha_tau", "proposal_lr"):
             if not getattr(self, name) > 0:
                 raise ConfigError(f"{name} must be > 0, got {getattr(self, name)}")

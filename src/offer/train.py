@@ -75,8 +75,18 @@ class Trainer:
     learn_batch: Callable[[RunState, Trajectory], RunState]  # a batch of runs
 
 
-def make_train(task: Task, config: Config) -> Trainer:
-    """Build the pure functions of one run of ``config.algo`` on ``task``."""
+def chunk_lengths(episodes: int, eval_every: int) -> list[int]:
+    """Iterations between evaluations: ``eval_every`` each, the last one shorter if need be."""
+    full, rest = divmod(episodes, eval_every)
+    return [eval_every] * full + ([rest] if rest else [])
+
+
+def make_train(task: Task, config: Config, chunk_length: int | None = None) -> Trainer:
+    """Build the pure functions of one run of ``config.algo`` on ``task``.
+
+    ``chunk`` runs ``chunk_length`` iterations (default ``config.eval_every``) then evaluates.
+    """
+    chunk_length = config.eval_every if chunk_length is None else chunk_length
     envvars, policy = task.envvars, task.policy
     offer = config.algo == "offer"
     optimizer = optax.adam(config.proposal_lr, b1=config.proposal_b1, b2=config.proposal_b2)
@@ -174,7 +184,7 @@ def make_train(task: Task, config: Config) -> Trainer:
         return states._replace(eval_key=keys[:, 0]), point
 
     def chunk(states: RunState) -> tuple[RunState, EvalPoint]:
-        states, _ = jax.lax.scan(iteration, states, None, length=config.eval_every)
+        states, _ = jax.lax.scan(iteration, states, None, length=chunk_length)
         return evaluate(states)
 
     return Trainer(init, learn, chunk, evaluate, draw, learn_batch)
@@ -185,7 +195,8 @@ class Curves:
     """Evaluation curves of one algorithm over runs: arrays are (runs, points[, ...])."""
 
     algo: str
-    episode: np.ndarray  # (points,) iterations of Alg. 3 per run (episodes when m = 1) so far
+    episode: np.ndarray  # (points,) iterations of Alg. 3 per run (episodes when m = 1) so far:
+    # 0, eval_every, 2 eval_every, ..., and ``episodes`` last
     env_steps: np.ndarray  # (runs, points) environment steps used for training so far
     penalty: np.ndarray  # (runs, points) expected penalty on the original MDP
     penalty_strata: np.ndarray  # (runs, points, n_strata)
@@ -254,11 +265,18 @@ def train(
         raise ValueError(f"runs must be >= 1, got {runs}")
     trainer = make_train(task, config)
     states = jax.jit(jax.vmap(trainer.init))(run_keys(seed, runs))
+    lengths = chunk_lengths(config.episodes, config.eval_every)
+    chunks = {}  # one compiled chunk per length: eval_every, and a shorter last one if needed
+    for length in set(lengths):
+        part = trainer if length == config.eval_every else make_train(task, config, length)
+        if getattr(task.env, "host", False):
+            chunks[length] = host_chunk(task, part, length)
+        else:
+            chunks[length], _ = parallel_over_runs(part.chunk, states, devices)
     if getattr(task.env, "host", False):
-        evaluate, chunk = trainer.evaluate, host_chunk(task, trainer, config.eval_every)
+        evaluate = trainer.evaluate
     else:
         evaluate, states = parallel_over_runs(trainer.evaluate, states, devices)
-        chunk, _ = parallel_over_runs(trainer.chunk, states, devices)
     state, first = evaluate(states)
     points = [jax.device_get(first)]
     if np.any(points[0].penalty < 0):
@@ -269,15 +287,15 @@ def train(
             "a penalty that is a cost (see docs/your-own-simulator.md)",
             stacklevel=2,
         )
-    for c in range(config.episodes // config.eval_every):
-        state, point = chunk(state)
+    for length in lengths:
+        state, point = chunks[length](state)
         points.append(jax.device_get(point))
         if progress is not None:
-            progress((c + 1) * config.eval_every)
+            progress(sum(lengths[: len(points) - 1]))
     stacked = jax.tree.map(lambda *xs: np.stack(xs, axis=1), *points)
     return Curves(
         algo=config.algo,
-        episode=np.arange(len(points)) * config.eval_every,
+        episode=np.concatenate([[0], np.cumsum(lengths)]).astype(np.int64),
         env_steps=stacked.env_steps,
         penalty=stacked.penalty,
         penalty_strata=stacked.penalty_strata,
