@@ -2,6 +2,7 @@
 
 from offer import adapters, envvars
 from offer.adapters import to_gymnasium
+from offer.checkpoint import load_policy, load_proposal
 from offer.config import Config, ConfigError
 from offer.loading import load_task
 from offer.results import load_results, save_results
@@ -17,6 +18,8 @@ __all__ = [
     "adapters",
     "envvars",
     "load_task",
+    "load_policy",
+    "load_proposal",
     "load_results",
     "make",
     "make_train",

@@ -106,10 +106,16 @@ def _configs(task: Task, args: argparse.Namespace) -> list[Config]:
 
 
 def run_experiment(
-    task: Task, configs: list[Config], runs: int, seed: int, out: Path, force: bool
+    task: Task,
+    configs: list[Config],
+    runs: int,
+    seed: int,
+    out: Path,
+    force: bool,
+    spec: str | None = None,
 ) -> dict[str, Any]:
     """Train every config, save the results and the figure; print and return the summary."""
-    _, timings = train_and_save(task, configs, runs, seed, out, force, progress=Progress)
+    _, timings = train_and_save(task, configs, runs, seed, out, force, progress=Progress, spec=spec)
     summary = json.loads((out / "summary.json").read_text())
     for algo, s in summary.items():
         parts = [
@@ -133,7 +139,7 @@ def _cmd_run(args: argparse.Namespace) -> None:
     task = _task_from_args(args.task, args.p)
     configs = _configs(task, args)
     out = Path(args.out) if args.out else Path("results") / re.sub(r"[^\w.-]+", "_", task.name)
-    run_experiment(task, configs, args.runs, args.seed, out, args.force)
+    run_experiment(task, configs, args.runs, args.seed, out, args.force, spec=args.task)
 
 
 def _cmd_plot(args: argparse.Namespace) -> None:

@@ -6,6 +6,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+from offer.checkpoint import save_params
 from offer.config import Config
 from offer.plots import plot_results
 from offer.results import check_writable, save_results
@@ -24,8 +25,10 @@ def train_and_save(
     force: bool = False,
     progress: ProgressFactory | None = None,
     label: str = "",
+    spec: str | None = None,
 ) -> tuple[dict[str, Curves], dict[str, float]]:
-    """Train every config, write ``out`` (results and figure.png); return curves and seconds."""
+    """Train every config, write ``out`` (results, final parameters, figure.png); return curves
+    and seconds. ``spec`` is how the task was named (e.g. ``file.py:function``), for loading."""
     check_writable(out, force)
     out.mkdir(parents=True, exist_ok=True)  # fail now, not after training, if it cannot be made
     curves, timings = {}, {}
@@ -41,6 +44,10 @@ def train_and_save(
         "envvars": task.envvars.describe(),
         "wall_time_s": timings,
     }
+    if spec is not None:
+        resolved["task_spec"] = spec
     save_results(out, task, resolved, list(curves.values()), force=force)
+    for algo, c in curves.items():
+        save_params(out, algo, c.final_state)
     plot_results(out)
     return curves, timings

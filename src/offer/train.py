@@ -202,6 +202,7 @@ class Curves:
     penalty_strata: np.ndarray  # (runs, points, n_strata)
     eval_se: np.ndarray  # (runs, points) the evaluation's own standard error of ``penalty``
     q: np.ndarray  # (runs, points, n_reported) the proposal's probabilities (or mean, std)
+    final_state: RunState | None = None  # every run's state after the last iteration (host)
 
 
 def parallel_over_runs(
@@ -301,4 +302,5 @@ def train(
         penalty_strata=stacked.penalty_strata,
         eval_se=stacked.eval_se,
         q=stacked.q,
+        final_state=jax.device_get(state),
     )

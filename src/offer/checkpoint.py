@@ -1,0 +1,136 @@
+"""What training learned, kept: every run's final state as an orbax checkpoint, and loaders.
+
+``<out>/params/<algo>/`` holds, for every run (a leading axis), the policy parameters
+``theta``, the proposal's parameters ``psi`` and the whole ``RunState`` of Alg. 3 (PRNG keys,
+H_M, Adam's state, the critic's state), written by ``orbax-checkpoint`` (atomic: a checkpoint
+is complete or absent). Loading needs only ``offer`` and the task: the results directory's
+``config.json`` names it (a built-in or registered name, or the ``file.py:function`` /
+``module:function`` it was loaded from).
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from offer.envvars import Product, importance_weight
+from offer.tasks import Task
+
+PARAMS = "params"
+
+
+def params_dir(out: str | Path, algo: str) -> Path:
+    """Where an algorithm's final parameters live in a results directory."""
+    return Path(out).resolve() / PARAMS / algo
+
+
+def save_params(out: str | Path, algo: str, state: Any) -> Path:
+    """Write the final ``RunState`` of every run (and its theta and psi) under ``out``."""
+    import orbax.checkpoint as ocp
+
+    path = params_dir(out, algo)
+    if path.exists():
+        shutil.rmtree(path)  # the caller has checked that ``out`` may be written
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tree = {"theta": state.theta, "psi": state.psi, "state": state}
+    checkpointer = ocp.StandardCheckpointer()
+    checkpointer.save(path, jax.device_get(tree))
+    checkpointer.wait_until_finished()
+    return path
+
+
+def restore_params(out: str | Path, algo: str) -> dict[str, Any]:
+    """The saved tree as plain dicts of arrays: ``theta`` (runs, ...), ``psi``, ``state``."""
+    import orbax.checkpoint as ocp
+
+    path = params_dir(out, algo)
+    if not path.is_dir():
+        found = sorted(p.name for p in path.parent.iterdir()) if path.parent.is_dir() else []
+        raise FileNotFoundError(
+            f"{Path(out)} holds no saved parameters for {algo!r}"
+            + (f" (it has: {', '.join(found)})" if found else "")
+        )
+    return ocp.StandardCheckpointer().restore(path)
+
+
+def task_of(out: str | Path) -> Task:
+    """The task a results directory was trained on, from its config.json."""
+    from offer.loading import load_task
+
+    config = json.loads((Path(out) / "config.json").read_text())
+    return load_task(config.get("task_spec", config["task"]))
+
+
+def _run(values: np.ndarray, run: int, out: str | Path) -> np.ndarray:
+    if not 0 <= run < values.shape[0]:
+        raise IndexError(f"{out} has runs 0..{values.shape[0] - 1}, not {run}")
+    return values[run]
+
+
+@dataclass(frozen=True, eq=False)
+class SavedPolicy:
+    """A trained policy: ``act(obs, key) -> action`` on the task's raw observations."""
+
+    task: Task
+    theta: jax.Array
+
+    def act(self, obs: jax.Array, key: jax.Array) -> jax.Array:
+        """An action drawn from pi_theta(.|obs)."""
+        return _act(self, jnp.asarray(obs, jnp.float32), key)
+
+    def dist(self, obs: jax.Array) -> jax.Array:
+        """pi(.|obs): action probabilities (softmax) or the mean action (Gaussian)."""
+        idx, val = self.task.features(jnp.asarray(obs, jnp.float32))
+        noise = self.task.policy.noise(jax.random.PRNGKey(0), 1)[0]
+        return self.task.policy.act(self.theta, idx, val, noise)[1]
+
+
+def _act(policy: SavedPolicy, obs: jax.Array, key: jax.Array) -> jax.Array:
+    idx, val = policy.task.features(obs)
+    noise = policy.task.policy.noise(key, 1)[0]
+    return policy.task.policy.act(policy.theta, idx, val, noise)[0]
+
+
+@dataclass(frozen=True, eq=False)
+class SavedProposal:
+    """A learned proposal f_psi over the task's environment variables."""
+
+    envvars: Product
+    psi: jax.Array
+
+    def sample(self, key: jax.Array) -> dict[str, jax.Array]:
+        """z ~ f_psi, as a dict by name."""
+        return self.envvars.unflatten(self.envvars.sample_f(key, self.psi))
+
+    def log_prob(self, z: dict[str, Any]) -> jax.Array:
+        """log f_psi(z) for z given as a dict by name."""
+        return self.envvars.log_f(self.psi, self.envvars.flatten(z))
+
+    def weight(self, z: dict[str, Any]) -> jax.Array:
+        """The importance weight p(z)/f_psi(z)."""
+        flat = self.envvars.flatten(z)
+        return importance_weight(self.envvars.log_p(flat), self.envvars.log_f(self.psi, flat))
+
+    def report(self) -> dict[str, float]:
+        """The reported parameters (probabilities, or mean and std), as ``q_<name>`` reads."""
+        values = np.asarray(self.envvars.report(self.psi))
+        return dict(zip(self.envvars.report_names(), values.tolist(), strict=True))
+
+
+def load_policy(out: str | Path, algo: str = "offer", run: int = 0) -> SavedPolicy:
+    """Run ``run``'s final policy of ``algo`` in the results directory ``out``."""
+    theta = _run(np.asarray(restore_params(out, algo)["theta"]), run, out)
+    return SavedPolicy(task_of(out), jnp.asarray(theta))
+
+
+def load_proposal(out: str | Path, algo: str = "offer", run: int = 0) -> SavedProposal:
+    """Run ``run``'s final proposal f_psi of ``algo`` in the results directory ``out``."""
+    psi = _run(np.asarray(restore_params(out, algo)["psi"]), run, out)
+    return SavedProposal(task_of(out).envvars, jnp.asarray(psi))
