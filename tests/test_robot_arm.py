@@ -79,7 +79,7 @@ def test_steps_move_each_joint_by_at_most_thirty_percent_and_detect_swept_hits()
 
 
 def test_rare_event_dominates_for_a_policy_trained_on_far_walls_only():
-    """DESIGN.md s.2: p(near) x penalty of the far-trained policy near the wall must dominate."""
+    """docs/design.md s.8.3: p(near) x far-trained policy's near-wall penalty must dominate."""
     task = offer.make("robot-arm")
     config = offer.Config(algo="pg", episodes=1500, eval_every=1500)
     curves = offer.train(task.with_p(near=1e-6), config, runs=4, seed=0)

@@ -49,7 +49,7 @@ def test_converges_to_trace_minimising_proposal(ratio):
 
 
 def test_initialising_at_p_collapses_the_proposal():
-    """DESIGN.md s.2: started at p the steady small gradients drive f(rare) below p at once."""
+    """docs/design.md s.8.4: started at p the steady small gradients drive f(rare) below p."""
     keys = jax.random.split(jax.random.PRNGKey(1), SEEDS)
     q_at_p = np.asarray(jax.jit(jax.vmap(lambda k: _run(k, 0.01, 1000.0, 0.05, 500)))(keys))
     q_half = np.asarray(jax.jit(jax.vmap(lambda k: _run(k, 0.5, 1000.0, 0.05, 500)))(keys))

@@ -1,4 +1,4 @@
-"""Importance weighting keeps the policy gradient unbiased (DESIGN.md s.5).
+"""Importance weighting keeps the policy gradient unbiased (docs/design.md s.1 and s.9).
 
 For a fixed policy and a proposal far from p, the mean of w g under f must equal the exact mean
 under p, sum_z p(z) E[g | z], computed by enumerating the binary z.

@@ -25,7 +25,7 @@ class Config:
     Defaults were chosen on mountain car (8 runs x 10,000 episodes, seed 1, both tasks): a
     constant alpha of 0.05 beat 0.03, 0.1, 0.15, 0.3, 1.0 and a Robbins-Monro decay from 0.1 on
     OFFER's combined penalty and PG's normal-event penalty. The proposal starts at 0.5, not p
-    (see DESIGN.md s.2 and tests/test_secondary.py).
+    (see docs/design.md s.8.4 and tests/test_secondary.py).
     """
 
     algo: str = "offer"

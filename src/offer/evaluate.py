@@ -1,4 +1,4 @@
-"""Stratified evaluation on the original MDP: J = sum_s p(s) J(s) (DESIGN.md s.1).
+"""Stratified evaluation on the original MDP: J = sum_s p(s) J(s) (docs/design.md s.6).
 
 Each stratum s of z is evaluated with ``episodes`` episodes of the current stochastic policy and
 the strata are combined with their true probabilities p(s). For discrete variables a stratum is

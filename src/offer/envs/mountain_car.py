@@ -15,7 +15,8 @@ Our choices, where the paper is silent (its supplement is not public), and why:
   the cap, so plain -1-per-step penalties give REINFORCE no signal to follow.
 - ``timeout_penalty = 500``: on timeout an extra ``500 * (goal - max position) / (goal - min
   position)`` is charged; it rewards swinging higher and makes the penalty informative. With these
-  choices plain PG learns normal events (DESIGN.md s.2), which the tests and experiments confirm.
+  choices plain PG learns normal events (docs/design.md s.8.1), which the tests and experiments
+  confirm.
 
 Penalty: 1 per step (x1000 in a rare event) plus the timeout term. Which entries of z make the
 rare event is configurable (``rare_from``: the rare event happens when all of them are 1), for

@@ -1,4 +1,6 @@
-"""Distributions over environment variables: the true p and the proposal f_psi (DESIGN s.1).
+"""Distributions over environment variables: the true p and the proposal f_psi.
+
+See docs/design.md s.1 (the importance weight) and s.4.3 (keeping f > 0).
 
 An episode's environment variables ``z`` are drawn once at reset. The true distribution ``p`` is
 what deployment sees; the proposal ``f_psi`` is what the simulator samples from during training.

@@ -61,7 +61,7 @@ class Bernoulli:
         return jnp.asarray(logit(np.atleast_1d(self.p)), jnp.float32)
 
     def psi_init(self, proposal_init: float, q_min: float) -> jax.Array:
-        """OFFER's initial proposal: probability ``proposal_init`` (DESIGN s.2), projected."""
+        """OFFER's initial probability ``proposal_init``, projected (docs/design.md s.8.4)."""
         return self.project(jnp.asarray(logit(np.atleast_1d(proposal_init)), jnp.float32), q_min)
 
     def project(self, psi: jax.Array, q_min: float) -> jax.Array:
