@@ -8,6 +8,7 @@ import os
 import re
 import sys
 import time
+import tomllib
 import warnings
 from pathlib import Path
 from typing import Any
@@ -82,27 +83,58 @@ def _task_from_args(name: str, p_items: list[str]) -> Task:
         raise UsageError(str(err)) from None
 
 
-def _configs(task: Task, args: argparse.Namespace) -> list[Config]:
-    """One validated Config per requested algorithm."""
-    algos = [a.strip() for a in args.algo.split(",") if a.strip()]
+def _configs(task: Task, args: argparse.Namespace, record: dict[str, Any]) -> list[Config]:
+    """One validated Config per requested algorithm: the task's defaults (or the record's
+    configs, with ``--config``), then the flags."""
+    recorded = {c["algo"]: c for c in record.get("configs", [])}
+    algo_list = args.algo or (",".join(recorded) if recorded else "offer,pg")
+    algos = [a.strip() for a in algo_list.split(",") if a.strip()]
     for algo in algos:
         if algo not in ALGOS:
             raise UsageError(f"unknown algo {algo!r}; choose from {', '.join(ALGOS)}")
     if not algos:
         raise UsageError("--algo needs at least one algorithm")
     if len(set(algos)) != len(algos):
-        raise UsageError(f"--algo lists an algorithm twice: {args.algo}")
-    if args.runs < 1:
-        raise UsageError(f"--runs must be >= 1, got {args.runs}")
+        raise UsageError(f"--algo lists an algorithm twice: {algo_list}")
     changes: dict[str, Any] = _parse_assignments(args.set, "--set")
     for flag in ("episodes", "eval_every", "eval_episodes"):
         if getattr(args, flag) is not None:
             changes[flag] = getattr(args, flag)
     try:
-        base = task.defaults.replace(**changes)
-        return [base.replace(algo=a) for a in algos]
+        configs = []
+        for algo in algos:
+            base = task.defaults.replace(**recorded.get(algo, {}))
+            configs.append(base.replace(**changes, algo=algo))
+        return configs
     except ConfigError as err:
         raise UsageError(str(err)) from None
+
+
+def read_record(path: str) -> dict[str, Any]:
+    """A run's record: a config.json that ``offer run`` wrote, or a TOML file of its fields."""
+    file = Path(path)
+    if not file.is_file():
+        raise UsageError(f"--config {path}: no such file")
+    try:
+        if file.suffix == ".toml":
+            record = tomllib.loads(file.read_text())
+        else:
+            record = json.loads(file.read_text())
+    except (ValueError, UnicodeDecodeError) as err:
+        raise UsageError(
+            f"--config {path} is not valid {file.suffix[1:] or 'JSON'}: {err}"
+        ) from None
+    if not isinstance(record, dict) or not isinstance(record.get("configs", []), list):
+        raise UsageError(f"--config {path}: expected the fields of a config.json (configs, ...)")
+    if not all(isinstance(c, dict) and "algo" in c for c in record.get("configs", [])):
+        raise UsageError(f"--config {path}: every entry of configs needs an algo")
+    return record
+
+
+def _recorded_p(record: dict[str, Any]) -> list[str]:
+    """The record's true probabilities of flags, as --p assignments."""
+    variables = record.get("envvars", {}).get("variables", {})
+    return [f"{n}={v['p']}" for n, v in variables.items() if v.get("family") == "bernoulli"]
 
 
 def run_experiment(
@@ -136,10 +168,21 @@ def run_experiment(
 
 
 def _cmd_run(args: argparse.Namespace) -> None:
-    task = _task_from_args(args.task, args.p)
-    configs = _configs(task, args)
+    record = read_record(args.config) if args.config else {}
+    spec = args.task or record.get("task_spec", record.get("task"))
+    if spec is None:
+        raise UsageError("offer run needs a task (or --config FILE naming one)")
+    task = _task_from_args(spec, _recorded_p(record) + args.p)
+    configs = _configs(task, args, record)
+    try:
+        runs = args.runs if args.runs is not None else int(record.get("runs", 48))
+        seed = args.seed if args.seed is not None else int(record.get("seed", 0))
+    except (TypeError, ValueError):
+        raise UsageError(f"--config {args.config}: runs and seed must be integers") from None
+    if runs < 1:
+        raise UsageError(f"--runs must be >= 1, got {runs}")
     out = Path(args.out) if args.out else Path("results") / re.sub(r"[^\w.-]+", "_", task.name)
-    run_experiment(task, configs, args.runs, args.seed, out, args.force, spec=args.task)
+    run_experiment(task, configs, runs, seed, out, args.force, spec=spec)
 
 
 def _cmd_plot(args: argparse.Namespace) -> None:
@@ -205,12 +248,21 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
     run = sub.add_parser("run", help="train algorithms on a task and write a results directory")
     run.add_argument(
-        "task", help="a task name (see `offer tasks`), path/to/file.py:function or module:function"
+        "task",
+        nargs="?",
+        help="a task name (see `offer tasks`), path/to/file.py:function or module:function",
     )
-    run.add_argument("--algo", default="offer,pg", help="comma-separated: offer, pg")
-    run.add_argument("--runs", type=int, default=48, help="independent runs per algorithm")
+    run.add_argument(
+        "--config",
+        default=None,
+        metavar="FILE",
+        help="re-run from a record: a config.json written by offer run (or TOML of its fields);"
+        " flags override it",
+    )
+    run.add_argument("--algo", default=None, help="comma-separated: offer, pg (default both)")
+    run.add_argument("--runs", type=int, default=None, help="runs per algorithm (default 48)")
     run.add_argument("--episodes", type=int, default=None, help="training episodes per run")
-    run.add_argument("--seed", type=int, default=0)
+    run.add_argument("--seed", type=int, default=None, help="default 0")
     run.add_argument("--out", default=None, help="results directory (default results/<task>)")
     run.add_argument("--force", action="store_true", help="overwrite existing results")
     run.add_argument("--eval-every", type=int, default=None, help="episodes between evaluations")
