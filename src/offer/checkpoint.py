@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import json
 import shutil
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -134,3 +135,65 @@ def load_proposal(out: str | Path, algo: str = "offer", run: int = 0) -> SavedPr
     """Run ``run``'s final proposal f_psi of ``algo`` in the results directory ``out``."""
     psi = _run(np.asarray(restore_params(out, algo)["psi"]), run, out)
     return SavedProposal(task_of(out).envvars, jnp.asarray(psi))
+
+
+CHECKPOINTS = "checkpoints"
+KEEP = 2  # checkpoints kept per algorithm: the latest, and one to fall back on
+
+
+class CheckpointStore:
+    """Checkpoints of one algorithm's training during a run: ``<out>/checkpoints/<algo>/<n>/``
+    after ``n`` evaluation points, each the whole ``RunState`` and the points so far.
+
+    orbax finalises a checkpoint only when it is completely written (a half-written one is
+    never listed); ``latest`` also falls back to the previous one if the newest cannot be read
+    (say, corrupted by hand).
+    """
+
+    def __init__(self, out: str | Path, algo: str, fresh: bool = False) -> None:
+        import orbax.checkpoint as ocp
+
+        self.path = Path(out).resolve() / CHECKPOINTS / algo
+        if fresh and self.path.exists():
+            shutil.rmtree(self.path)  # a new run: an older run's checkpoints must not be resumed
+        self.manager = ocp.CheckpointManager(
+            self.path, options=ocp.CheckpointManagerOptions(max_to_keep=KEEP, create=True)
+        )
+
+    def save(self, progress: Any) -> None:
+        """Write a checkpoint after ``len(progress.points) - 1`` chunks (blocking)."""
+        import orbax.checkpoint as ocp
+
+        points = jax.tree.map(lambda *xs: np.stack(xs, axis=1), *progress.points)
+        args = ocp.args.Composite(
+            state=ocp.args.StandardSave(jax.device_get(progress.state)),
+            points=ocp.args.StandardSave(points._asdict()),
+        )
+        self.manager.save(len(progress.points) - 1, args=args, force=True)
+        self.manager.wait_until_finished()
+
+    def latest(self, abstract_state: Any) -> Any | None:
+        """The newest readable checkpoint as a ``train.Snapshot``, or None if there is none."""
+        import orbax.checkpoint as ocp
+
+        from offer.train import EvalPoint, Snapshot
+
+        self.manager.reload()
+        for step in sorted(self.manager.all_steps(), reverse=True):
+            args = ocp.args.Composite(
+                state=ocp.args.StandardRestore(abstract_state), points=ocp.args.StandardRestore()
+            )
+            try:
+                restored = self.manager.restore(step, args=args)
+            except Exception as err:  # noqa: BLE001 - any unreadable checkpoint is skipped
+                warnings.warn(
+                    f"checkpoint {self.path / str(step)} is unreadable ({err}); "
+                    "using the one before it",
+                    stacklevel=2,
+                )
+                continue
+            stacked = EvalPoint(**{k: np.asarray(v) for k, v in restored.points.items()})
+            count = stacked.penalty.shape[1]
+            points = [jax.tree.map(lambda x, i=i: x[:, i], stacked) for i in range(count)]
+            return Snapshot(jax.device_get(restored.state), points)
+        return None

@@ -6,6 +6,7 @@ import argparse
 import json
 import os
 import re
+import signal
 import sys
 import time
 import tomllib
@@ -14,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from offer.config import ALGOS, Config, ConfigError
-from offer.experiment import train_and_save
+from offer.experiment import CHECKPOINT_EVERY, RECORD, Interrupted, train_and_save
 from offer.loading import load_task
 from offer.plots import plot_results
 from offer.tasks import Task, make, registered, tasks
@@ -55,6 +56,31 @@ class Progress:
         if done >= self.total:
             sys.stderr.write("\n")
         sys.stderr.flush()
+
+
+class StopOnSignals:
+    """While active, SIGINT and SIGTERM only ask training to stop (``caught``) and are kept."""
+
+    def __init__(self) -> None:
+        self.signal: int | None = None
+
+    def caught(self) -> bool:
+        """Whether a stop signal arrived."""
+        return self.signal is not None
+
+    def _handle(self, signum: int, frame: Any) -> None:
+        self.signal = signum
+        sys.stderr.write("\noffer: stopping after the current chunk of episodes...\n")
+
+    def __enter__(self) -> StopOnSignals:
+        self.previous = {s: signal.signal(s, self._handle) for s in (signal.SIGINT, signal.SIGTERM)}
+        return self
+
+    def __exit__(self, exc_type: Any, exc: Any, tb: Any) -> None:
+        for s, handler in self.previous.items():
+            signal.signal(s, handler)
+        if isinstance(exc, Interrupted):
+            exc.signal = self.signal
 
 
 def _parse_assignments(items: list[str], what: str) -> dict[str, str]:
@@ -145,9 +171,30 @@ def run_experiment(
     out: Path,
     force: bool,
     spec: str | None = None,
+    checkpoint_every: int = CHECKPOINT_EVERY,
+    resume: bool = False,
 ) -> dict[str, Any]:
-    """Train every config, save the results and the figure; print and return the summary."""
-    _, timings = train_and_save(task, configs, runs, seed, out, force, progress=Progress, spec=spec)
+    """Train every config, save the results and the figure; print and return the summary.
+
+    SIGINT and SIGTERM stop training after the current chunk: what is done is saved and
+    ``Interrupted`` is raised (``main`` prints one line and exits with 128 + the signal).
+    """
+    if checkpoint_every < 1:
+        raise UsageError(f"--checkpoint-every must be >= 1, got {checkpoint_every}")
+    with StopOnSignals() as signals:
+        _, timings = train_and_save(
+            task,
+            configs,
+            runs,
+            seed,
+            out,
+            force,
+            progress=Progress,
+            spec=spec,
+            checkpoint_every=checkpoint_every,
+            resume=resume,
+            stop=signals.caught,
+        )
     summary = json.loads((out / "summary.json").read_text())
     for algo, s in summary.items():
         parts = [
@@ -168,6 +215,14 @@ def run_experiment(
 
 
 def _cmd_run(args: argparse.Namespace) -> None:
+    if args.resume:
+        if args.config or args.task:
+            raise UsageError(
+                "--resume DIR continues a run from its own record: no task, no --config"
+            )
+        if not (Path(args.resume) / RECORD).is_file():
+            raise UsageError(f"--resume {args.resume}: no {RECORD} there, so nothing to resume")
+        args.config, args.out = str(Path(args.resume) / RECORD), args.resume
     record = read_record(args.config) if args.config else {}
     spec = args.task or record.get("task_spec", record.get("task"))
     if spec is None:
@@ -182,7 +237,17 @@ def _cmd_run(args: argparse.Namespace) -> None:
     if runs < 1:
         raise UsageError(f"--runs must be >= 1, got {runs}")
     out = Path(args.out) if args.out else Path("results") / re.sub(r"[^\w.-]+", "_", task.name)
-    run_experiment(task, configs, runs, seed, out, args.force, spec=spec)
+    run_experiment(
+        task,
+        configs,
+        runs,
+        seed,
+        out,
+        args.force,
+        spec=spec,
+        checkpoint_every=args.checkpoint_every,
+        resume=bool(args.resume),
+    )
 
 
 def _cmd_plot(args: argparse.Namespace) -> None:
@@ -263,6 +328,15 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--runs", type=int, default=None, help="runs per algorithm (default 48)")
     run.add_argument("--episodes", type=int, default=None, help="training episodes per run")
     run.add_argument("--seed", type=int, default=None, help="default 0")
+    run.add_argument(
+        "--resume", default=None, metavar="DIR", help="continue a stopped run from its checkpoints"
+    )
+    run.add_argument(
+        "--checkpoint-every",
+        type=int,
+        default=CHECKPOINT_EVERY,
+        help=f"evaluation points between checkpoints (default {CHECKPOINT_EVERY})",
+    )
     run.add_argument("--out", default=None, help="results directory (default results/<task>)")
     run.add_argument("--force", action="store_true", help="overwrite existing results")
     run.add_argument("--eval-every", type=int, default=None, help="episodes between evaluations")
@@ -324,6 +398,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         args = build_parser().parse_args(argv)
         args.func(args)
+    except Interrupted as stopped:
+        print(f"offer: {stopped}", file=sys.stderr)
+        return 128 + (getattr(stopped, "signal", None) or signal.SIGINT)
     except (UsageError, ConfigError, OSError) as err:  # OSError covers ResultsExistError
         print(f"offer: error: {err}", file=sys.stderr)
         return 2

@@ -1,19 +1,56 @@
-"""Train several algorithms on one task and write a results directory with its figure."""
+"""Train several algorithms on one task and write a results directory with its figure.
+
+While training, every ``checkpoint_every`` evaluation points (and at the end) the whole state of
+each run is checkpointed with the curves so far (``checkpoint.CheckpointStore``), so that
+``resume=True`` continues a stopped run (killed, or interrupted through ``stop``) from its last
+checkpoint to exactly the numbers of an uninterrupted one. ``run.json``, written before training,
+is the run's record that ``offer run --resume`` reads.
+"""
 
 from __future__ import annotations
 
+import json
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
-from offer.checkpoint import save_params
+import jax
+
+from offer.checkpoint import CheckpointStore, save_params
 from offer.config import Config
 from offer.plots import plot_results
 from offer.results import check_writable, save_results
 from offer.tasks import Task
-from offer.train import Curves, train
+from offer.train import Curves, Snapshot, chunk_lengths, curves_of, make_train, run_keys, train
 
 ProgressFactory = Callable[[str, int], Callable[[int], None]]
+RECORD = "run.json"
+CHECKPOINT_EVERY = 4  # evaluation points between checkpoints (see the README for its cost)
+
+
+class Interrupted(Exception):
+    """Training stopped early at a request (a signal); what was done is saved."""
+
+    def __init__(self, out: Path, algo: str, episode: int, episodes: int) -> None:
+        super().__init__(
+            f"stopped {algo} at episode {episode} of {episodes}; "
+            f"the results so far are in {out}/; continue with: offer run --resume {out}"
+        )
+
+
+def record_of(task: Task, configs: list[Config], runs: int, seed: int, spec: str | None) -> dict:
+    """What defines the run: enough to re-run it (``--config``) or continue it (``--resume``)."""
+    record: dict[str, Any] = {
+        "task": task.name,
+        "runs": runs,
+        "seed": seed,
+        "configs": [c.to_dict() for c in configs],
+        "envvars": task.envvars.describe(),
+    }
+    if spec is not None:
+        record["task_spec"] = spec
+    return record
 
 
 def train_and_save(
@@ -26,28 +63,74 @@ def train_and_save(
     progress: ProgressFactory | None = None,
     label: str = "",
     spec: str | None = None,
+    checkpoint_every: int = CHECKPOINT_EVERY,
+    resume: bool = False,
+    stop: Callable[[], bool] | None = None,
 ) -> tuple[dict[str, Curves], dict[str, float]]:
     """Train every config, write ``out`` (results, final parameters, figure.png); return curves
-    and seconds. ``spec`` is how the task was named (e.g. ``file.py:function``), for loading."""
-    check_writable(out, force)
+    and seconds. ``spec`` is how the task was named (e.g. ``file.py:function``), for loading.
+
+    ``stop()`` is asked after every chunk; when it says True, the points so far are saved (a
+    checkpoint, curves.csv and summary.json) and ``Interrupted`` is raised.
+    """
+    if checkpoint_every < 1:
+        raise ValueError(f"checkpoint_every must be >= 1, got {checkpoint_every}")
+    if not resume:
+        check_writable(out, force)
     out.mkdir(parents=True, exist_ok=True)  # fail now, not after training, if it cannot be made
+    record = record_of(task, configs, runs, seed, spec)
+    (out / RECORD).write_text(json.dumps(record, indent=2))
     curves, timings = {}, {}
     for config in configs:
         start = time.perf_counter()
-        bar = progress(f"{label}{task.name} {config.algo}", config.episodes) if progress else None
-        curves[config.algo] = train(task, config, runs=runs, seed=seed, progress=bar)
+        store = CheckpointStore(out, config.algo, fresh=not resume)
+        lengths = chunk_lengths(config.episodes, config.eval_every)
+        done = store.latest(_abstract_state(task, config, runs, seed)) if resume else None
+        stopped = False
+
+        def after_chunk(now: Snapshot, store=store, lengths=lengths) -> bool:
+            nonlocal stopped
+            count = len(now.points) - 1
+            stopped = stop is not None and stop()
+            if stopped or count % checkpoint_every == 0 or count == len(lengths):
+                store.save(now)
+            return stopped
+
+        if done is not None and len(done.points) - 1 == len(lengths):  # finished before
+            curves[config.algo] = curves_of(config.algo, lengths, done.points, done.state)
+        else:
+            bar = (
+                progress(f"{label}{task.name} {config.algo}", config.episodes) if progress else None
+            )
+            curves[config.algo] = train(
+                task, config, runs, seed, bar, resume=done, after_chunk=after_chunk
+            )
         timings[config.algo] = round(time.perf_counter() - start, 2)
-    resolved = {
-        "runs": runs,
-        "seed": seed,
-        "configs": [c.to_dict() for c in configs],
-        "envvars": task.envvars.describe(),
-        "wall_time_s": timings,
-    }
-    if spec is not None:
-        resolved["task_spec"] = spec
-    save_results(out, task, resolved, list(curves.values()), force=force)
-    for algo, c in curves.items():
-        save_params(out, algo, c.final_state)
-    plot_results(out)
+        if stopped:
+            _save(out, task, record, curves, timings, force=True, final=False)
+            episode = int(curves[config.algo].episode[-1])
+            raise Interrupted(out, config.algo, episode, config.episodes)
+    _save(out, task, record, curves, timings, force=True, final=True)  # checked at the start
     return curves, timings
+
+
+def _abstract_state(task: Task, config: Config, runs: int, seed: int) -> Any:
+    """The shapes and dtypes of a run's state, to restore a checkpoint into."""
+    return jax.eval_shape(jax.vmap(make_train(task, config).init), run_keys(seed, runs))
+
+
+def _save(
+    out: Path,
+    task: Task,
+    record: dict,
+    curves: dict[str, Curves],
+    timings: dict[str, float],
+    force: bool,
+    final: bool,
+) -> None:
+    """Write the results (and, at the end of a run, the final parameters and the figure)."""
+    save_results(out, task, {**record, "wall_time_s": timings}, list(curves.values()), force=force)
+    if final:
+        for algo, c in curves.items():
+            save_params(out, algo, c.final_state)
+    plot_results(out)

@@ -26,11 +26,11 @@ def check_writable(out: Path, force: bool) -> None:
     """Refuse an output directory that already holds results, unless ``force``."""
     if out.exists() and not out.is_dir():
         raise ResultsExistError(f"output path {out} exists and is not a directory")
-    held = [f for f in (*RESULT_FILES, "params") if (out / f).exists()]
+    held = [f for f in (*RESULT_FILES, "params", "run.json", "checkpoints") if (out / f).exists()]
     if held and not force:
         raise ResultsExistError(
             f"output directory {out} already holds results ({', '.join(held)}); "
-            "choose another --out or pass --force to overwrite"
+            "choose another --out, continue it with --resume, or pass --force to overwrite"
         )
 
 

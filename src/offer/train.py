@@ -248,6 +248,13 @@ def run_keys(seed: int, runs: int) -> jax.Array:
     return jax.random.split(jax.random.PRNGKey(seed), runs)
 
 
+class Snapshot(NamedTuple):
+    """Where a training run stands: its state after the last chunk and every point so far."""
+
+    state: RunState
+    points: list[EvalPoint]  # the initial evaluation, then one per chunk done
+
+
 def train(
     task: Task,
     config: Config,
@@ -255,17 +262,24 @@ def train(
     seed: int = 0,
     progress: Callable[[int], None] | None = None,
     devices: int | None = None,
+    resume: Snapshot | None = None,
+    after_chunk: Callable[[Snapshot], bool] | None = None,
 ) -> Curves:
     """Train ``runs`` independent runs of Alg. 3 (vmapped) and return their evaluation curves.
 
     ``progress(episodes)`` is called after each chunk with the episodes done per run; runs are
     split over at most ``devices`` devices (``parallel_over_runs``), which does not change them.
+    ``after_chunk(Snapshot)`` (checkpoints, interruptions) is called after each chunk and may
+    return True to stop there: the curves then end at that point. ``resume`` continues from a
+    ``Snapshot`` (a checkpoint): the rest of the run is the same as an uninterrupted one.
     """
     config = config.validated()
     if runs < 1:
         raise ValueError(f"runs must be >= 1, got {runs}")
     trainer = make_train(task, config)
     states = jax.jit(jax.vmap(trainer.init))(run_keys(seed, runs))
+    if resume is not None:
+        states = jax.tree.map(jnp.asarray, resume.state)
     lengths = chunk_lengths(config.episodes, config.eval_every)
     chunks = {}  # one compiled chunk per length: eval_every, and a shorter last one if needed
     for length in set(lengths):
@@ -278,29 +292,41 @@ def train(
         evaluate = trainer.evaluate
     else:
         evaluate, states = parallel_over_runs(trainer.evaluate, states, devices)
-    state, first = evaluate(states)
-    points = [jax.device_get(first)]
-    if np.any(points[0].penalty < 0):
-        warnings.warn(
-            f"{task.name}: the initial policy's expected penalty is negative "
-            f"({float(points[0].penalty.min()):.4g}); Alg. 4's curvature estimate needs "
-            "non-negative penalties (costs), so its steps may go the wrong way: give the task "
-            "a penalty that is a cost (see docs/your-own-simulator.md)",
-            stacklevel=2,
-        )
-    for length in lengths:
+    if resume is None:
+        state, first = evaluate(states)
+        points = [jax.device_get(first)]
+        if np.any(points[0].penalty < 0):
+            warnings.warn(
+                f"{task.name}: the initial policy's expected penalty is negative "
+                f"({float(points[0].penalty.min()):.4g}); Alg. 4's curvature estimate needs "
+                "non-negative penalties (costs), so its steps may go the wrong way: give the "
+                "task a penalty that is a cost (see docs/your-own-simulator.md)",
+                stacklevel=2,
+            )
+    else:
+        state, points = states, list(resume.points)
+    for length in lengths[len(points) - 1 :]:
         state, point = chunks[length](state)
         points.append(jax.device_get(point))
         if progress is not None:
             progress(sum(lengths[: len(points) - 1]))
+        if after_chunk is not None and after_chunk(Snapshot(state, points)):
+            break
+    return curves_of(config.algo, lengths, points, jax.device_get(state))
+
+
+def curves_of(
+    algo: str, lengths: list[int], points: list[EvalPoint], state: RunState | None
+) -> Curves:
+    """The Curves of the evaluation points so far (the first ``len(points)`` of the run)."""
     stacked = jax.tree.map(lambda *xs: np.stack(xs, axis=1), *points)
     return Curves(
-        algo=config.algo,
-        episode=np.concatenate([[0], np.cumsum(lengths)]).astype(np.int64),
+        algo=algo,
+        episode=np.concatenate([[0], np.cumsum(lengths)])[: len(points)].astype(np.int64),
         env_steps=stacked.env_steps,
         penalty=stacked.penalty,
         penalty_strata=stacked.penalty_strata,
         eval_se=stacked.eval_se,
         q=stacked.q,
-        final_state=jax.device_get(state),
+        final_state=state,
     )

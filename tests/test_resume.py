@@ -1,0 +1,131 @@
+"""Checkpoints, interruptions and --resume with real ``offer run`` subprocesses."""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import jax
+import numpy as np
+import pytest
+
+from offer.checkpoint import restore_params
+
+ARGS = ["--runs", "4", "--episodes", "300", "--eval-every", "20", "--eval-episodes", "2"]
+RUN = [sys.executable, "-m", "offer.cli", "run", "robot-arm", *ARGS, "--seed", "2"]
+
+
+def offer_run(out: Path, *extra: str) -> subprocess.CompletedProcess:
+    return subprocess.run([*RUN, *extra, "--out", str(out)], capture_output=True, text=True)
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(tmp_path_factory):
+    out = tmp_path_factory.mktemp("whole") / "res"
+    assert offer_run(out).returncode == 0
+    return out
+
+
+def start(out: Path, *extra: str) -> subprocess.Popen:
+    return subprocess.Popen(
+        [*RUN, "--checkpoint-every", "1", *extra, "--out", str(out)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+    )
+
+
+def wait_for_checkpoint(out: Path, algo: str, at_least: int, proc: subprocess.Popen) -> None:
+    """Until ``algo`` has a finished checkpoint numbered >= at_least (orbax renames it there)."""
+    deadline = time.time() + 120
+    while time.time() < deadline and proc.poll() is None:
+        folder = out / "checkpoints" / algo
+        steps = (
+            [int(p.name) for p in folder.iterdir() if p.name.isdigit()] if folder.is_dir() else []
+        )
+        if steps and max(steps) >= at_least:
+            return
+        time.sleep(0.05)
+    raise AssertionError(f"no checkpoint {at_least} of {algo} in time")
+
+
+def same_params(a: Path, b: Path) -> bool:
+    def leaves(out: Path, algo: str) -> list:
+        return jax.tree.leaves(restore_params(out, algo))
+
+    return all(
+        np.array_equal(x, y)
+        for algo in ("offer", "pg")
+        for x, y in zip(leaves(a, algo), leaves(b, algo), strict=True)
+    )
+
+
+def resume(out: Path) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, "-m", "offer.cli", "run", "--resume", str(out)],
+        capture_output=True,
+        text=True,
+    )
+
+
+@pytest.mark.parametrize(("sig", "code"), [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
+def test_a_signal_saves_the_points_so_far_and_resume_finishes_the_run(
+    uninterrupted, tmp_path, sig, code
+):
+    out = tmp_path / "res"
+    proc = start(out)
+    wait_for_checkpoint(out, "offer", 2, proc)
+    proc.send_signal(sig)
+    output, _ = proc.communicate(timeout=120)
+    assert proc.returncode == code, output
+    assert "Traceback" not in output and "--resume" in output.splitlines()[-1]
+    saved = (out / "curves.csv").read_text().splitlines()
+    whole = (uninterrupted / "curves.csv").read_text().splitlines()
+    offer_rows = [r for r in saved[1:] if r.startswith("offer,")]
+    assert offer_rows and len(saved) < len(whole)
+    assert set(offer_rows) <= set(whole)  # the points saved are those of the whole run
+    done = resume(out)
+    assert done.returncode == 0, done.stderr
+    assert (out / "curves.csv").read_text() == (uninterrupted / "curves.csv").read_text()
+    assert same_params(out, uninterrupted)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("algo", "after"), [("offer", 1), ("offer", 7), ("pg", 3)])
+def test_kill_9_then_resume_gives_the_uninterrupted_run_bit_for_bit(
+    uninterrupted, tmp_path, algo, after
+):
+    out = tmp_path / "res"
+    proc = start(out)
+    wait_for_checkpoint(out, algo, after, proc)
+    time.sleep(0.3 * after % 1.0)  # somewhere inside the next chunk
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.communicate(timeout=60)
+    done = resume(out)
+    assert done.returncode == 0, done.stderr
+    assert (out / "curves.csv").read_text() == (uninterrupted / "curves.csv").read_text()
+    assert same_params(out, uninterrupted)
+
+
+def test_a_corrupted_checkpoint_is_skipped(uninterrupted, tmp_path):
+    out = tmp_path / "res"
+    proc = start(out)
+    wait_for_checkpoint(out, "offer", 3, proc)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.communicate(timeout=60)
+    folder = out / "checkpoints" / "offer"
+    newest = max((p for p in folder.iterdir() if p.name.isdigit()), key=lambda p: int(p.name))
+    for f in newest.rglob("*"):
+        if f.is_file() and f.stat().st_size > 0 and "METADATA" not in f.name:
+            f.write_bytes(b"\0" * 7)  # truncated and overwritten by hand
+    done = resume(out)
+    assert done.returncode == 0, done.stderr
+    assert "unreadable" in done.stderr
+    assert (out / "curves.csv").read_text() == (uninterrupted / "curves.csv").read_text()
+
+
+def test_resume_needs_a_record(tmp_path):
+    done = resume(tmp_path)
+    assert done.returncode == 2 and "nothing to resume" in done.stderr
