@@ -15,7 +15,13 @@ from pathlib import Path
 from typing import Any
 
 from offer.config import ALGOS, Config, ConfigError
-from offer.experiment import CHECKPOINT_EVERY, RECORD, Interrupted, train_and_save
+from offer.experiment import (
+    CHECKPOINT_EVERY,
+    RECORD,
+    Interrupted,
+    NonFiniteError,
+    train_and_save,
+)
 from offer.loading import load_task
 from offer.plots import plot_results
 from offer.tasks import Task, make, registered, tasks
@@ -401,7 +407,7 @@ def main(argv: list[str] | None = None) -> int:
     except Interrupted as stopped:
         print(f"offer: {stopped}", file=sys.stderr)
         return 128 + (getattr(stopped, "signal", None) or signal.SIGINT)
-    except (UsageError, ConfigError, OSError) as err:  # OSError covers ResultsExistError
+    except (UsageError, ConfigError, OSError, NonFiniteError) as err:  # OSError: ResultsExist
         print(f"offer: error: {err}", file=sys.stderr)
         return 2
     return 0

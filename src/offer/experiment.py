@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any
 
 import jax
+import numpy as np
 
 from offer.checkpoint import CheckpointStore, save_params
 from offer.config import Config
@@ -37,6 +38,32 @@ class Interrupted(Exception):
             f"stopped {algo} at episode {episode} of {episodes}; "
             f"the results so far are in {out}/; continue with: offer run --resume {out}"
         )
+
+
+class NonFiniteError(ArithmeticError):
+    """A run's parameters or penalties stopped being finite numbers; the message says where."""
+
+
+def check_finite(now: Snapshot, algo: str, episode: int, store: CheckpointStore) -> None:
+    """Raise ``NonFiniteError`` naming the algorithm, run, episode and quantity if anything the
+    run carries (theta, psi, the evaluated penalty) is NaN or infinite."""
+    point = now.points[-1]
+    quantities = {
+        "theta (policy parameters)": now.state.theta,
+        "psi (proposal parameters)": now.state.psi,
+        "evaluated penalty": point.penalty,
+    }
+    for what, values in quantities.items():
+        values = np.asarray(values).reshape(np.shape(values)[0], -1)
+        bad = np.flatnonzero(~np.all(np.isfinite(values), axis=1))
+        if bad.size:
+            steps = store.manager.all_steps()
+            kept = f"checkpoint {max(steps)} in {store.path}" if steps else "no checkpoint yet"
+            raise NonFiniteError(
+                f"{algo}: run {int(bad[0])} has a non-finite {what} by episode {episode} "
+                f"({bad.size} run(s) in all); training stopped, the last finite state is kept "
+                f"({kept}); a smaller step size (--set alpha=...) may help"
+            )
 
 
 def record_of(task: Task, configs: list[Config], runs: int, seed: int, spec: str | None) -> dict:
@@ -88,9 +115,10 @@ def train_and_save(
         done = store.latest(_abstract_state(task, config, runs, seed)) if resume else None
         stopped = False
 
-        def after_chunk(now: Snapshot, store=store, lengths=lengths) -> bool:
+        def after_chunk(now: Snapshot, store=store, lengths=lengths, algo=config.algo) -> bool:
             nonlocal stopped
             count = len(now.points) - 1
+            check_finite(now, algo, int(sum(lengths[:count])), store)
             stopped = stop is not None and stop()
             if stopped or count % checkpoint_every == 0 or count == len(lengths):
                 store.save(now)

@@ -1,0 +1,50 @@
+"""Non-finite parameters or penalties stop training with one line naming where."""
+
+import numpy as np
+import pytest
+
+import offer
+from offer.checkpoint import CheckpointStore
+from offer.cli import main
+from offer.experiment import NonFiniteError, check_finite
+from offer.train import Snapshot
+
+
+def test_an_absurd_step_size_stops_with_one_line(tmp_path, capsys):
+    out = tmp_path / "nan"
+    args = ["run", "mountain-car-unaliased", "--runs", "2", "--episodes", "60"]
+    args += ["--eval-every", "20", "--set", "alpha=3e38", "--algo", "offer", "--out", str(out)]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err
+    assert "offer: run 0 has a non-finite theta (policy parameters) by episode 20" in err
+
+
+def test_the_message_names_the_run_quantity_and_the_kept_checkpoint(tmp_path):
+    task = offer.make("robot-arm")
+    config = task.defaults.replace(episodes=20, eval_every=10, eval_episodes=2)
+    curves = offer.train(task, config, runs=3)
+    points = [curves_point(curves, i) for i in range(curves.penalty.shape[1])]
+    store = CheckpointStore(tmp_path, "offer")
+    good = Snapshot(curves.final_state, points)
+    store.save(good)
+    check_finite(good, "offer", 20, store)  # all finite: nothing happens
+    psi = np.array(curves.final_state.psi)
+    psi[1, 0] = np.nan
+    bad = Snapshot(curves.final_state._replace(psi=psi), points)
+    with pytest.raises(
+        NonFiniteError, match="run 1 has a non-finite psi.*episode 20.*checkpoint 2"
+    ):
+        check_finite(bad, "offer", 20, store)
+
+
+def curves_point(curves, i):
+    from offer.train import EvalPoint
+
+    return EvalPoint(
+        curves.env_steps[:, i],
+        curves.penalty[:, i],
+        curves.penalty_strata[:, i],
+        curves.eval_se[:, i],
+        curves.q[:, i],
+    )
