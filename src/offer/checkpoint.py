@@ -197,3 +197,47 @@ class CheckpointStore:
             points = [jax.tree.map(lambda x, i=i: x[:, i], stacked) for i in range(count)]
             return Snapshot(jax.device_get(restored.state), points)
         return None
+
+
+def evaluate_saved(
+    out: str | Path, p: dict[str, float] | None = None, episodes: int | None = None
+) -> dict[str, Any]:
+    """Evaluate every algorithm's saved final policies on the original MDP (or under other true
+    probabilities ``p``): per algorithm, the combined and per-stratum penalties (mean and s.e.
+    over runs, and the evaluation's own s.e.), with ``episodes`` per stratum (default: the run's).
+
+    The keys are those of the run's own last evaluation, so with the run's p and episodes this
+    reproduces it exactly; under another p the same episodes are combined with the new p.
+    """
+    from offer.evaluate import combine_strata, combined_se, evaluate_strata
+
+    out = Path(out)
+    record = json.loads((out / "config.json").read_text())
+    task = task_of(out)
+    task = task.with_p(**p) if p else task
+    table: dict[str, Any] = {"p": p or {}, "algos": {}}
+    for config in record["configs"]:
+        algo = config["algo"]
+        saved = restore_params(out, algo)
+        n = int(episodes or config["eval_episodes"])
+        theta = jnp.asarray(saved["theta"])
+        keys = jnp.asarray(saved["state"]["last_eval_key"])
+        strata = jax.jit(lambda k, th, n=n: evaluate_strata(k, task, th, n))(keys, theta)
+        combined = np.asarray(combine_strata(task, strata.mean))
+        se = np.asarray(combined_se(task, strata.var, n))
+        runs = combined.shape[0]
+
+        def mean_se(x: np.ndarray, runs: int = runs) -> dict[str, float]:
+            spread = float(np.std(x, ddof=1) / np.sqrt(runs)) if runs > 1 else float("nan")
+            return {"mean": float(np.mean(x)), "se": spread}
+
+        row = {
+            "runs": runs,
+            "episodes_per_stratum": n,
+            "penalty": {**mean_se(combined), "eval_se": float(np.sqrt(np.sum(se**2)) / runs)},
+            "per_run": combined.tolist(),
+        }
+        for s, label in enumerate(task.envvars.stratum_names()):
+            row[f"penalty_{label}"] = mean_se(np.asarray(strata.mean)[:, s])
+        table["algos"][algo] = row
+    return table

@@ -256,6 +256,42 @@ def _cmd_run(args: argparse.Namespace) -> None:
     )
 
 
+def _cmd_evaluate(args: argparse.Namespace) -> None:
+    from offer.checkpoint import evaluate_saved
+
+    p = {}
+    for var, value in _parse_assignments(args.p, "--p").items():
+        try:
+            p[var] = float(value)
+        except ValueError:
+            raise UsageError(f"--p {var}: {value!r} is not a number") from None
+    if args.episodes is not None and args.episodes < 1:
+        raise UsageError(f"--episodes must be >= 1, got {args.episodes}")
+    directory = Path(args.dir)
+    if not (directory / "config.json").is_file():
+        raise UsageError(f"{directory} is not a results directory (no config.json)")
+    name = "_".join(f"{k}={v:g}" for k, v in sorted(p.items())) or "original"
+    target = directory / "evaluations" / f"{name}-{args.episodes or 'run'}.json"
+    if target.exists() and not args.force:
+        raise UsageError(f"{target} exists; pass --force to replace it")
+    try:
+        table = evaluate_saved(directory, p, args.episodes)
+    except (ValueError, FileNotFoundError, KeyError) as err:
+        raise UsageError(str(err).strip("'\"")) from None
+    target.parent.mkdir(exist_ok=True)
+    target.write_text(json.dumps(table, indent=2))
+    under = ", ".join(f"{k}={v:g}" for k, v in p.items()) or "the original MDP"
+    print(f"evaluation of the saved policies in {directory} under {under}:")
+    for algo, row in table["algos"].items():
+        parts = [
+            f"{k[8:] or 'combined'} {v['mean']:.4g}±{v['se']:.2g}"
+            for k, v in row.items()
+            if k.startswith("penalty")
+        ]
+        print(f"{algo:>6}: " + ", ".join(parts) + f" (eval s.e. {row['penalty']['eval_se']:.2g})")
+    print(f"wrote {target}")
+
+
 def _cmd_plot(args: argparse.Namespace) -> None:
     print(plot_results(args.dir, args.out))
 
@@ -364,6 +400,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="override a config field, e.g. --set alpha=0.05",
     )
     run.set_defaults(func=_cmd_run)
+    ev = sub.add_parser("evaluate", help="evaluate a results directory's saved policies")
+    ev.add_argument("dir")
+    ev.add_argument(
+        "--p", action="append", default=[], metavar="VAR=PROB", help="another true probability"
+    )
+    ev.add_argument("--episodes", type=int, default=None, help="episodes per stratum of z")
+    ev.add_argument("--force", action="store_true", help="replace an existing evaluation file")
+    ev.set_defaults(func=_cmd_evaluate)
     plot = sub.add_parser("plot", help="plot a results directory (writes figure.png)")
     plot.add_argument("dir")
     plot.add_argument("--out", default=None, help="figure path (default <dir>/figure.png)")

@@ -44,7 +44,8 @@ class RunState(NamedTuple):
     """Everything one run carries from one iteration of Alg. 3 to the next."""
 
     key: jax.Array
-    eval_key: jax.Array
+    eval_key: jax.Array  # the next evaluation's key
+    last_eval_key: jax.Array  # the key the last evaluation used (to reproduce it, offer evaluate)
     theta: jax.Array
     primary: PrimaryState
     psi: jax.Array
@@ -98,6 +99,7 @@ def make_train(task: Task, config: Config, chunk_length: int | None = None) -> T
         psi = envvars.psi_init(config.proposal_init, config.q_min) if offer else envvars.psi_true()
         return RunState(
             key,
+            eval_key,
             eval_key,
             theta,
             init_primary(theta),
@@ -181,7 +183,7 @@ def make_train(task: Task, config: Config, chunk_length: int | None = None) -> T
             combined_se(task, strata.var, config.eval_episodes),
             jax.vmap(envvars.report)(states.psi),
         )
-        return states._replace(eval_key=keys[:, 0]), point
+        return states._replace(eval_key=keys[:, 0], last_eval_key=keys[:, 1]), point
 
     def chunk(states: RunState) -> tuple[RunState, EvalPoint]:
         states, _ = jax.lax.scan(iteration, states, None, length=chunk_length)
