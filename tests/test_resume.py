@@ -126,6 +126,20 @@ def test_a_corrupted_checkpoint_is_skipped(uninterrupted, tmp_path):
     assert (out / "curves.csv").read_text() == (uninterrupted / "curves.csv").read_text()
 
 
+def test_no_usable_checkpoint_is_a_clear_error(tmp_path):
+    out = tmp_path / "res"
+    proc = start(out)
+    wait_for_checkpoint(out, "offer", 1, proc)
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.communicate(timeout=60)
+    for f in (out / "checkpoints").rglob("*"):
+        if f.is_file() and f.stat().st_size > 0:
+            f.write_bytes(b"\0")
+    done = resume(out)
+    assert done.returncode == 2 and "no usable checkpoint" in done.stderr
+    assert "Traceback" not in done.stderr
+
+
 def test_resume_needs_a_record(tmp_path):
     done = resume(tmp_path)
     assert done.returncode == 2 and "nothing to resume" in done.stderr

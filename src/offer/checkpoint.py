@@ -173,7 +173,8 @@ class CheckpointStore:
         self.manager.wait_until_finished()
 
     def latest(self, abstract_state: Any) -> Any | None:
-        """The newest readable checkpoint as a ``train.Snapshot``, or None if there is none."""
+        """The newest readable checkpoint as a ``train.Snapshot``; None if there is none; a
+        ValueError if there are some but none can be read."""
         import orbax.checkpoint as ocp
 
         from offer.train import EvalPoint, Snapshot
@@ -196,6 +197,11 @@ class CheckpointStore:
             count = stacked.penalty.shape[1]
             points = [jax.tree.map(lambda x, i=i: x[:, i], stacked) for i in range(count)]
             return Snapshot(jax.device_get(restored.state), points)
+        if self.manager.all_steps():
+            raise ValueError(
+                f"no usable checkpoint in {self.path} (every one is unreadable); "
+                "start the run again with --force"
+            )
         return None
 
 

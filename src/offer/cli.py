@@ -451,7 +451,7 @@ def main(argv: list[str] | None = None) -> int:
     except Interrupted as stopped:
         print(f"offer: {stopped}", file=sys.stderr)
         return 128 + (getattr(stopped, "signal", None) or signal.SIGINT)
-    except (UsageError, ConfigError, OSError, NonFiniteError) as err:  # OSError: ResultsExist
+    except (UsageError, ConfigError, OSError, NonFiniteError, ValueError) as err:
         print(f"offer: error: {err}", file=sys.stderr)
         return 2
     return 0
