@@ -70,7 +70,10 @@ def resume(out: Path) -> subprocess.CompletedProcess:
     )
 
 
-@pytest.mark.parametrize(("sig", "code"), [(signal.SIGTERM, 143), (signal.SIGINT, 130)])
+@pytest.mark.parametrize(
+    ("sig", "code"),
+    [(signal.SIGTERM, 143), pytest.param(signal.SIGINT, 130, marks=pytest.mark.slow)],
+)
 def test_a_signal_saves_the_points_so_far_and_resume_finishes_the_run(
     uninterrupted, tmp_path, sig, code
 ):
@@ -126,6 +129,7 @@ def test_a_corrupted_checkpoint_is_skipped(uninterrupted, tmp_path):
     assert (out / "curves.csv").read_text() == (uninterrupted / "curves.csv").read_text()
 
 
+@pytest.mark.slow
 def test_no_usable_checkpoint_is_a_clear_error(tmp_path):
     out = tmp_path / "res"
     proc = start(out)
