@@ -418,18 +418,23 @@ def test_beta_stratified_sampling_is_unbiased():
         _check_stratified(h(x), p, exact, what)
 
 
-def test_mixed_product_stratified_sampling_is_unbiased():
-    z, p = _stratified(MIXED_SMALL, 400, 21)
+def _mixed_closed_forms(z: np.ndarray) -> list[tuple[np.ndarray, float, str]]:
+    """Functions of the mixed product's z (n_strata, k, 4) with their exact means under p."""
     gust, payload, wind, strength = (z[:, :, i] for i in range(4))
     e_s2 = 1.0 * 2.0 / (6.0 * 7.0)  # E strength^2 for Beta(1, 5)
-    for values, exact, what in (
+    return [
         (wind**2 + strength, 1.0 + 1.0 / 6.0, "wind^2 + strength"),
         ((payload == 2) * np.exp(wind), 0.1 * math.exp(0.5), "[payload=2] e^wind"),
         (gust + strength * wind, 0.01, "gust + strength wind"),
         ((1 - gust) * strength**2 * np.cos(wind), 0.99 * e_s2 * math.exp(-0.5), "cos"),
         ((payload == 1) * (wind > 1.0), 0.2 * scipy.stats.norm.sf(1.0), "[payload=1, wind>1]"),
         (np.exp(-wind), math.exp(0.5), "e^-wind"),
-    ):
+    ]
+
+
+def test_mixed_product_stratified_sampling_is_unbiased():
+    z, p = _stratified(MIXED_SMALL, 400, 21)
+    for values, exact, what in _mixed_closed_forms(z):
         _check_stratified(values, p, exact, what)
 
 
@@ -446,13 +451,7 @@ def test_beyond_max_strata_only_the_discrete_values_are_strata():
         "gust+payload=2",
     )
     z, p = _stratified(MIXED, 2000, 22)
-    gust, payload, wind, strength = (z[:, :, i] for i in range(4))
-    e_s2 = 1.0 * 2.0 / (6.0 * 7.0)  # E strength^2 for Beta(1, 5)
-    for values, exact, what in (
-        (wind**2 + strength, 1.0 + 1.0 / 6.0, "wind^2 + strength"),
-        ((payload == 2) * np.exp(wind), 0.1 * math.exp(0.5), "[payload=2] e^wind"),
-        ((1 - gust) * strength**2 * np.cos(wind), 0.99 * e_s2 * math.exp(-0.5), "cos"),
-    ):
+    for values, exact, what in _mixed_closed_forms(z):
         _check_stratified(values, p, exact, what)
     index = jax.vmap(MIXED.stratum_index)(jnp.asarray(z.reshape(-1, 4), jnp.float32))
     np.testing.assert_array_equal(index, np.repeat(np.arange(6), 2000))
