@@ -54,9 +54,11 @@ def restore_params(out: str | Path, algo: str) -> dict[str, Any]:
     path = params_dir(out, algo)
     if not path.is_dir():
         found = sorted(p.name for p in path.parent.iterdir()) if path.parent.is_dir() else []
+        unfinished = (Path(out) / CHECKPOINTS / algo).is_dir()
         raise FileNotFoundError(
             f"{Path(out)} holds no saved parameters for {algo!r}"
             + (f" (it has: {', '.join(found)})" if found else "")
+            + (f"; its run has not finished: offer run --resume {out}" if unfinished else "")
         )
     return ocp.StandardCheckpointer().restore(path)
 

@@ -277,7 +277,7 @@ def _cmd_evaluate(args: argparse.Namespace) -> None:
     try:
         table = evaluate_saved(directory, p, args.episodes)
     except (ValueError, FileNotFoundError, KeyError) as err:
-        raise UsageError(str(err).strip("'\"")) from None
+        raise UsageError(err.args[0] if err.args else str(err)) from None
     target.parent.mkdir(exist_ok=True)
     target.write_text(json.dumps(table, indent=2))
     under = ", ".join(f"{k}={v:g}" for k, v in p.items()) or "the original MDP"
