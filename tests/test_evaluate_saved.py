@@ -55,3 +55,16 @@ def test_more_episodes_and_refusals(arm, capsys):
     assert main(["evaluate", str(arm / "nowhere")]) == 2
     err = capsys.readouterr().err
     assert "Traceback" not in err and "unknown environment variable" in err
+
+
+def test_the_runs_own_p_is_the_default(tmp_path):
+    out = tmp_path / "p03"
+    args = ["run", "robot-arm", "--runs", "2", "--episodes", "20", "--eval-every", "20"]
+    assert main([*args, "--eval-episodes", "2", "--p", "near=0.3", "--out", str(out)]) == 0
+    assert main(["evaluate", str(out)]) == 0
+    table = json.loads((out / "evaluations" / "original-run.json").read_text())
+    for algo in ("offer", "pg"):
+        np.testing.assert_allclose(
+            table["algos"][algo]["per_run"], final_column(out, algo, "penalty"), rtol=1e-6
+        )
+    assert offer.load_proposal(out, "pg").report()["near"] == pytest.approx(0.3, 1e-6)

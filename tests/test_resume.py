@@ -1,6 +1,7 @@
 """Checkpoints, interruptions and --resume with real ``offer run`` subprocesses."""
 
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -147,3 +148,26 @@ def test_no_usable_checkpoint_is_a_clear_error(tmp_path):
 def test_resume_needs_a_record(tmp_path):
     done = resume(tmp_path)
     assert done.returncode == 2 and "nothing to resume" in done.stderr
+
+
+def test_resume_refuses_flags_that_change_the_run(uninterrupted):
+    for flag in (["--runs", "2"], ["--episodes", "10"], ["--algo", "pg"], ["--p", "near=0.1"]):
+        done = subprocess.run(
+            [sys.executable, "-m", "offer.cli", "run", "--resume", str(uninterrupted), *flag],
+            capture_output=True,
+            text=True,
+        )
+        assert done.returncode == 2 and "only --checkpoint-every" in done.stderr, flag
+
+
+def test_a_forced_new_run_leaves_nothing_of_the_old_one(uninterrupted, tmp_path):
+    out = tmp_path / "copy"
+    shutil.copytree(uninterrupted, out)
+    proc = start(out, "--force", "--set", "alpha=0.2")
+    deadline = time.time() + 60
+    while (out / "params").exists() and time.time() < deadline:  # the new run clears it first
+        time.sleep(0.05)
+    wait_for_checkpoint(out, "offer", 2, proc)
+    proc.send_signal(signal.SIGTERM)
+    proc.communicate(timeout=120)
+    assert not (out / "params").exists() and not (out / "checkpoints" / "pg").exists()

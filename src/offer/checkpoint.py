@@ -68,7 +68,10 @@ def task_of(out: str | Path) -> Task:
     from offer.loading import load_task
 
     config = json.loads((Path(out) / "config.json").read_text())
-    return load_task(config.get("task_spec", config["task"]))
+    task = load_task(config.get("task_spec", config["task"]))
+    variables = config.get("envvars", {}).get("variables", {})
+    flags = {n: v["p"] for n, v in variables.items() if v.get("family") == "bernoulli"}
+    return task.with_p(**flags) if flags else task  # the true p the run was trained under
 
 
 def _run(values: np.ndarray, run: int, out: str | Path) -> np.ndarray:
@@ -210,8 +213,8 @@ class CheckpointStore:
 def evaluate_saved(
     out: str | Path, p: dict[str, float] | None = None, episodes: int | None = None
 ) -> dict[str, Any]:
-    """Evaluate every algorithm's saved final policies on the original MDP (or under other true
-    probabilities ``p``): per algorithm, the combined and per-stratum penalties (mean and s.e.
+    """Evaluate every algorithm's saved final policies under the run's own true p (or under other
+    true probabilities ``p``): per algorithm, the combined and per-stratum penalties (mean and s.e.
     over runs, and the evaluation's own s.e.), with ``episodes`` per stratum (default: the run's).
 
     The keys are those of the run's own last evaluation, so with the run's p and episodes this
@@ -229,8 +232,13 @@ def evaluate_saved(
         saved = restore_params(out, algo)
         n = int(episodes or config["eval_episodes"])
         theta = jnp.asarray(saved["theta"])
+        if "last_eval_key" not in saved["state"]:
+            raise ValueError(
+                f"{out} was saved by an older offer, without the key of its last evaluation"
+            )
         keys = jnp.asarray(saved["state"]["last_eval_key"])
-        strata = jax.jit(lambda k, th, n=n: evaluate_strata(k, task, th, n))(keys, theta)
+        run = lambda k, th, n=n: evaluate_strata(k, task, th, n)  # noqa: E731
+        strata = (run if getattr(task.env, "host", False) else jax.jit(run))(keys, theta)
         combined = np.asarray(combine_strata(task, strata.mean))
         se = np.asarray(combined_se(task, strata.var, n))
         runs = combined.shape[0]

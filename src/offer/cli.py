@@ -142,6 +142,29 @@ def _configs(task: Task, args: argparse.Namespace, record: dict[str, Any]) -> li
         raise UsageError(str(err)) from None
 
 
+RUN_DEFINING = (
+    "config",
+    "algo",
+    "runs",
+    "episodes",
+    "eval_every",
+    "eval_episodes",
+    "seed",
+    "p",
+    "set",
+)
+
+
+def _absolute(spec: str | None) -> str | None:
+    """A ``file.py:function`` spec with the file's absolute path (records are read elsewhere)."""
+    if spec is None:
+        return None
+    target, sep, function = spec.rpartition(":")
+    if sep and target.endswith(".py") and Path(target).is_file():
+        return f"{Path(target).resolve()}:{function}"
+    return spec
+
+
 def read_record(path: str) -> dict[str, Any]:
     """A run's record: a config.json that ``offer run`` wrote, or a TOML file of its fields."""
     file = Path(path)
@@ -222,15 +245,19 @@ def run_experiment(
 
 def _cmd_run(args: argparse.Namespace) -> None:
     if args.resume:
-        if args.config or args.task:
+        changed = [
+            f"--{k.replace('_', '-')}" for k in RUN_DEFINING if getattr(args, k) not in (None, [])
+        ]
+        if changed or args.task:
             raise UsageError(
-                "--resume DIR continues a run from its own record: no task, no --config"
+                "--resume DIR continues a run as its record defines it: give no task and no "
+                f"{', '.join(changed) or 'task'} (only --checkpoint-every)"
             )
         if not (Path(args.resume) / RECORD).is_file():
             raise UsageError(f"--resume {args.resume}: no {RECORD} there, so nothing to resume")
         args.config, args.out = str(Path(args.resume) / RECORD), args.resume
     record = read_record(args.config) if args.config else {}
-    spec = args.task or record.get("task_spec", record.get("task"))
+    spec = _absolute(args.task) or record.get("task_spec", record.get("task"))
     if spec is None:
         raise UsageError("offer run needs a task (or --config FILE naming one)")
     task = _task_from_args(spec, _recorded_p(record) + args.p)

@@ -10,6 +10,7 @@ is the run's record that ``offer run --resume`` reads.
 from __future__ import annotations
 
 import json
+import shutil
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -18,7 +19,7 @@ from typing import Any
 import jax
 import numpy as np
 
-from offer.checkpoint import CheckpointStore, save_params
+from offer.checkpoint import CHECKPOINTS, PARAMS, CheckpointStore, save_params
 from offer.config import Config
 from offer.plots import plot_results
 from offer.results import check_writable, save_results
@@ -104,6 +105,8 @@ def train_and_save(
         raise ValueError(f"checkpoint_every must be >= 1, got {checkpoint_every}")
     if not resume:
         check_writable(out, force)
+        for stale in (CHECKPOINTS, PARAMS, "evaluations"):  # a new run: nothing of an old one
+            shutil.rmtree(out / stale, ignore_errors=True)
     out.mkdir(parents=True, exist_ok=True)  # fail now, not after training, if it cannot be made
     record = record_of(task, configs, runs, seed, spec)
     (out / RECORD).write_text(json.dumps(record, indent=2))
@@ -119,7 +122,7 @@ def train_and_save(
             nonlocal stopped
             count = len(now.points) - 1
             check_finite(now, algo, int(sum(lengths[:count])), store)
-            stopped = stop is not None and stop()
+            stopped = stop is not None and stop() and count < len(lengths)
             if stopped or count % checkpoint_every == 0 or count == len(lengths):
                 store.save(now)
             return stopped
