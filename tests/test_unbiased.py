@@ -9,12 +9,15 @@ import dataclasses
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
+from jax.flatten_util import ravel_pytree
 
 from offer.critics import critic_reinforce
 from offer.envs import MountainCar, MountainCarParams
 from offer.envvars import importance_weight
 from offer.primary import gradient_and_hessian
 from offer.rollout import rollout
+from offer.tasks import with_mlp
 
 N = 6000
 
@@ -22,7 +25,7 @@ N = 6000
 def _gradient(task, theta, baseline, key, z):
     traj = rollout(key, task, theta, z)
     u, q = critic_reinforce(traj, baseline[task.envvars.stratum_index(z)], 1.0)
-    return gradient_and_hessian(task.policy, traj, u, q, 1.0)[0].reshape(-1)
+    return ravel_pytree(gradient_and_hessian(task.policy, theta, traj, u, q, 1.0, None)[0])[0]
 
 
 def _returns_to_go(task, theta, key, z):
@@ -30,12 +33,18 @@ def _returns_to_go(task, theta, key, z):
     return critic_reinforce(traj, jnp.zeros(traj.mask.shape), 1.0)[1]
 
 
-def test_weighted_gradient_is_unbiased(aliased):
+@pytest.mark.parametrize("policy", ["linear", "mlp"])
+def test_weighted_gradient_is_unbiased(aliased, policy):
     task = dataclasses.replace(aliased, env=MountainCar(MountainCarParams(max_steps=60)))
     task = task.with_p(rare=0.05)
     ev = task.envvars
     rng = np.random.default_rng(0)
-    theta = jnp.asarray(rng.normal(scale=0.5, size=(task.policy.dim, 3)), jnp.float32)
+    if policy == "linear":
+        theta = jnp.asarray(rng.normal(scale=0.5, size=(task.policy.dim, 3)), jnp.float32)
+    else:  # a network (autodiff gradients) on the raw observations, far from uniform
+        task = with_mlp(task, hidden=(8,), normalize=False)
+        theta = task.policy.init(jax.random.PRNGKey(3))
+        theta["net"]["out"]["kernel"] = 30.0 * theta["net"]["out"]["kernel"]
     strata = ev.strata()
     # a baseline per stratum (independent pilot episodes) keeps the estimates' noise down
     baseline = jnp.stack(

@@ -22,7 +22,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from offer.envvars import Product, importance_weight
-from offer.tasks import Task
+from offer.tasks import Task, with_policy
 
 PARAMS = "params"
 
@@ -69,6 +69,8 @@ def task_of(out: str | Path) -> Task:
 
     config = json.loads((Path(out) / "config.json").read_text())
     task = load_task(config.get("task_spec", config["task"]))
+    if "policy" in config:
+        task = with_policy(task, config["policy"])
     variables = config.get("envvars", {}).get("variables", {})
     flags = {n: v["p"] for n, v in variables.items() if v.get("family") == "bernoulli"}
     return task.with_p(**flags) if flags else task  # the true p the run was trained under
@@ -85,7 +87,7 @@ class SavedPolicy:
     """A trained policy: ``act(obs, key) -> action`` on the task's raw observations."""
 
     task: Task
-    theta: jax.Array
+    theta: Any  # the policy's parameters (an array for linear policies, else a pytree)
 
     def act(self, obs: jax.Array, key: jax.Array) -> jax.Array:
         """An action drawn from pi_theta(.|obs)."""
@@ -132,8 +134,9 @@ class SavedProposal:
 
 def load_policy(out: str | Path, algo: str = "offer", run: int = 0) -> SavedPolicy:
     """Run ``run``'s final policy of ``algo`` in the results directory ``out``."""
-    theta = _run(np.asarray(restore_params(out, algo)["theta"]), run, out)
-    return SavedPolicy(task_of(out), jnp.asarray(theta))
+    saved = restore_params(out, algo)["theta"]
+    theta = jax.tree.map(lambda x: jnp.asarray(_run(np.asarray(x), run, out)), saved)
+    return SavedPolicy(task_of(out), theta)
 
 
 def load_proposal(out: str | Path, algo: str = "offer", run: int = 0) -> SavedProposal:
@@ -231,7 +234,7 @@ def evaluate_saved(
         algo = config["algo"]
         saved = restore_params(out, algo)
         n = int(episodes or config["eval_episodes"])
-        theta = jnp.asarray(saved["theta"])
+        theta = jax.tree.map(jnp.asarray, saved["theta"])
         if "last_eval_key" not in saved["state"]:
             raise ValueError(
                 f"{out} was saved by an older offer, without the key of its last evaluation"

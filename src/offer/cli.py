@@ -24,7 +24,7 @@ from offer.experiment import (
 )
 from offer.loading import load_task
 from offer.plots import plot_results
-from offer.tasks import Task, make, registered, tasks
+from offer.tasks import Task, TaskError, make, mlp_fields, registered, tasks, with_mlp, with_policy
 
 DEMO = {"task": "mountain-car-unaliased", "runs": 48, "episodes": 3000, "eval_every": 250}
 
@@ -128,7 +128,8 @@ def _configs(task: Task, args: argparse.Namespace, record: dict[str, Any]) -> li
         raise UsageError("--algo needs at least one algorithm")
     if len(set(algos)) != len(algos):
         raise UsageError(f"--algo lists an algorithm twice: {algo_list}")
-    changes: dict[str, Any] = _parse_assignments(args.set, "--set")
+    assigned = _parse_assignments(args.set, "--set").items()
+    changes: dict[str, Any] = {k: v for k, v in assigned if k not in POLICY_FIELDS}
     for flag in ("episodes", "eval_every", "eval_episodes"):
         if getattr(args, flag) is not None:
             changes[flag] = getattr(args, flag)
@@ -142,8 +143,54 @@ def _configs(task: Task, args: argparse.Namespace, record: dict[str, Any]) -> li
         raise UsageError(str(err)) from None
 
 
+POLICY_FIELDS = ("hidden", "activation", "normalize", "log_std", "learn_std", "use_bias")
+TRUE, FALSE = ("true", "1", "yes", "on"), ("false", "0", "no", "off")
+
+
+def _policy_value(name: str, value: str) -> Any:
+    """A policy field's value from its command-line string."""
+    text = value.strip().lower()
+    if name == "hidden":
+        try:
+            return tuple(int(w) for w in text.split(",") if w.strip()) if text != "none" else ()
+        except ValueError:
+            raise UsageError(f"--set hidden expects widths like 64,64, got {value!r}") from None
+    if name in ("normalize", "learn_std", "use_bias"):
+        if text not in TRUE + FALSE:
+            raise UsageError(f"--set {name} expects true or false, got {value!r}")
+        return text in TRUE
+    if name == "log_std":
+        try:
+            return float(text)
+        except ValueError:
+            raise UsageError(f"--set log_std expects a number, got {value!r}") from None
+    return value
+
+
+def _with_policy_args(task: Task, args: argparse.Namespace, record: dict[str, Any]) -> Task:
+    """The task with the policy asked for: ``--policy`` and the policy fields of ``--set``, over
+    the record's policy (``--config``, ``--resume``)."""
+    recorded = record.get("policy")
+    fields = {
+        k: _policy_value(k, v)
+        for k, v in _parse_assignments(args.set, "--set").items()
+        if k in POLICY_FIELDS
+    }
+    recorded_mlp = bool(recorded) and recorded.get("kind") == "mlp"
+    kind = args.policy or ("mlp" if recorded_mlp else "linear")
+    try:
+        if kind == "mlp":
+            return with_mlp(task, **{**(mlp_fields(recorded) if recorded_mlp else {}), **fields})
+        if fields:
+            raise UsageError(f"--set {', '.join(fields)} applies to --policy mlp")
+        return with_policy(task, recorded) if recorded and args.policy is None else task
+    except TaskError as err:
+        raise UsageError(str(err)) from None
+
+
 RUN_DEFINING = (
     "config",
+    "policy",
     "algo",
     "runs",
     "episodes",
@@ -261,6 +308,7 @@ def _cmd_run(args: argparse.Namespace) -> None:
     if spec is None:
         raise UsageError("offer run needs a task (or --config FILE naming one)")
     task = _task_from_args(spec, _recorded_p(record) + args.p)
+    task = _with_policy_args(task, args, record)
     configs = _configs(task, args, record)
     try:
         runs = args.runs if args.runs is not None else int(record.get("runs", 48))
@@ -394,6 +442,13 @@ def build_parser() -> argparse.ArgumentParser:
         " flags override it",
     )
     run.add_argument("--algo", default=None, help="comma-separated: offer, pg (default both)")
+    run.add_argument(
+        "--policy",
+        choices=("linear", "mlp"),
+        default=None,
+        help="linear: the task's own (default); mlp: a network on the raw observations, its "
+        f"fields set with --set ({', '.join(POLICY_FIELDS)}), e.g. --set hidden=64,64",
+    )
     run.add_argument("--runs", type=int, default=None, help="runs per algorithm (default 48)")
     run.add_argument("--episodes", type=int, default=None, help="training episodes per run")
     run.add_argument("--seed", type=int, default=None, help="default 0")
@@ -424,7 +479,8 @@ def build_parser() -> argparse.ArgumentParser:
         action="append",
         default=[],
         metavar="FIELD=VALUE",
-        help="override a config field, e.g. --set alpha=0.05",
+        help="override a config field, e.g. --set alpha=0.05 --set primary=adam (or a policy"
+        " field with --policy mlp)",
     )
     run.set_defaults(func=_cmd_run)
     ev = sub.add_parser("evaluate", help="evaluate a results directory's saved policies")

@@ -9,6 +9,8 @@ from typing import Any
 ALGOS = ("offer", "pg")
 ALPHA_SCHEDULES = ("constant", "robbins-monro")
 CRITICS = ("reinforce", "ac")
+PRIMARIES = ("newton", "adam")
+CURVATURES = ("auto", "hessian", "fisher")
 
 
 class ConfigError(ValueError):
@@ -30,6 +32,8 @@ class Config:
 
     algo: str = "offer"
     critic: str = "reinforce"
+    primary: str = "newton"  # Alg. 4's diagonal Newton step, or "adam" (optax, adam_lr)
+    curvature: str = "auto"  # Newton's H: "hessian" (exact, linear), "fisher" (any); auto picks
     episodes: int = 10_000
     batch_size: int = 1
     gamma: float = 1.0
@@ -38,6 +42,7 @@ class Config:
     alpha_tau: float = 1000.0
     alpha_power: float = 0.6
     damping: float = 1e-2
+    adam_lr: float = 1e-2
     baseline_lr: float = 0.05
     critic_lr: float = 0.01
     critic_lambda: float = 0.9
@@ -63,6 +68,11 @@ class Config:
             raise ConfigError(f"unknown algo {self.algo!r}; choose from {', '.join(ALGOS)}")
         if self.critic not in CRITICS:
             raise ConfigError(f"unknown critic {self.critic!r}; choose from {', '.join(CRITICS)}")
+        for name, choices in (("primary", PRIMARIES), ("curvature", CURVATURES)):
+            if getattr(self, name) not in choices:
+                raise ConfigError(
+                    f"unknown {name} {getattr(self, name)!r}; choose from {', '.join(choices)}"
+                )
         if self.alpha_schedule not in ALPHA_SCHEDULES:
             raise ConfigError(
                 f"unknown alpha_schedule {self.alpha_schedule!r}; "
@@ -71,7 +81,7 @@ class Config:
         for name in ("episodes", "batch_size", "eval_every", "eval_episodes"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"{name} must be >= 1, got {getattr(self, name)}")
-        for name in ("alpha", "alpha_tau", "proposal_lr"):
+        for name in ("alpha", "alpha_tau", "proposal_lr", "adam_lr"):
             if not getattr(self, name) > 0:
                 raise ConfigError(f"{name} must be > 0, got {getattr(self, name)}")
         if not 0.5 < self.alpha_power <= 1.0:

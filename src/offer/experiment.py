@@ -54,8 +54,9 @@ def check_finite(now: Snapshot, algo: str, episode: int, store: CheckpointStore)
         "psi (proposal parameters)": now.state.psi,
         "evaluated penalty": point.penalty,
     }
-    for what, values in quantities.items():
-        values = np.asarray(values).reshape(np.shape(values)[0], -1)
+    for what, tree in quantities.items():
+        leaves = [np.asarray(x).reshape(np.shape(x)[0], -1) for x in jax.tree.leaves(tree)]
+        values = np.concatenate(leaves, axis=1)
         bad = np.flatnonzero(~np.all(np.isfinite(values), axis=1))
         if bad.size:
             steps = store.manager.all_steps()
@@ -75,6 +76,7 @@ def record_of(task: Task, configs: list[Config], runs: int, seed: int, spec: str
         "seed": seed,
         "configs": [c.to_dict() for c in configs],
         "envvars": task.envvars.describe(),
+        "policy": task.policy.describe(),
     }
     if spec is not None:
         record["task_spec"] = spec

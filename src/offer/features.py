@@ -155,3 +155,19 @@ class Linear:
         if self.copies > 1:
             idx = idx + jnp.clip(obs[n].astype(jnp.int32), 0, self.copies - 1) * (n + 1)
         return idx, jnp.concatenate([x, jnp.ones((1,), jnp.float32)])
+
+
+@dataclass(frozen=True)
+class Raw:
+    """The observation itself, unscaled: indices 0..n-1 and values obs[:n] (for networks)."""
+
+    n: int
+
+    @property
+    def dim(self) -> int:
+        """n inputs."""
+        return self.n
+
+    def __call__(self, obs: jax.Array) -> tuple[jax.Array, jax.Array]:
+        """Indices 0..n-1 and the observation's first n entries as float32."""
+        return jnp.arange(self.n, dtype=jnp.int32), obs[: self.n].astype(jnp.float32)

@@ -1,46 +1,79 @@
-"""Primary optimisation: the importance-weighted diagonal Newton step on theta (Alg. 4).
+"""Primary optimisation (Alg. 4): the importance-weighted gradient step on theta.
+
+``primary="newton"`` is the paper's diagonal Newton step alpha_i g / (H_M + damping), with H the
+exact Hessian diagonal of log pi (``curvature="hessian"``, linear policies) or the Fisher form
+sum_t gamma^t (-q_t) (grad log pi)^2 (``curvature="fisher"``, any policy; docs/design.md s.11).
+``primary="adam"`` is optax's Adam on the same gradient (ascent), with no curvature.
 
 Curvature sign (our decision; the paper's assumption 7 needs H_M > 0): the Hessian estimate uses
 q_t = the return-to-go *without* the baseline. Rewards are negative penalties, so q_t <= 0, and
 for the log-concave softmax diag(hess log pi) <= 0; hence every entry of H is >= 0 and the
 step ``alpha_i g / (H_M + damping)`` is an ascent step. With the baseline in q_t, entries could be
-~0 or negative and the step would explode. ``damping`` guards the division; features never
-visited have g = 0 and so get a zero step.
+~0 or negative and the step would explode. The Fisher form is >= 0 for every policy by the same
+sign of q_t. ``damping`` guards the division; parameters never touched have g = 0 and so get a
+zero step.
 """
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
+import optax
 
-from offer.policies import Policy, scatter
+from offer.config import Config, ConfigError
+from offer.policies import Params, Policy
 from offer.rollout import Trajectory
 
 
 class PrimaryState(NamedTuple):
-    """Running mean H_M of the Hessian-diagonal estimates and the update count i."""
+    """Running mean H_M of the curvature estimates and the update count i (Newton)."""
 
-    h_mean: jax.Array
+    h_mean: Params
     i: jax.Array
 
 
-def init_primary(theta: jax.Array) -> PrimaryState:
+def init_primary(theta: Params) -> PrimaryState:
     """H_M = 0 before the first update."""
-    return PrimaryState(jnp.zeros_like(theta), jnp.zeros((), jnp.int32))
+    return PrimaryState(jax.tree.map(jnp.zeros_like, theta), jnp.zeros((), jnp.int32))
+
+
+def resolve_curvature(curvature: str, policy: Policy) -> str:
+    """``auto``: the exact Hessian where the policy has it (linear), else the Fisher form."""
+    if curvature == "auto":
+        return "hessian" if policy.exact_hessian else "fisher"
+    if curvature == "hessian" and not policy.exact_hessian:
+        raise ConfigError(
+            f"curvature='hessian' needs a closed-form Hessian diagonal, which "
+            f"{type(policy).__name__} has not; use curvature='fisher' (or 'auto')"
+        )
+    return curvature
 
 
 def gradient_and_hessian(
-    policy: Policy, traj: Trajectory, u: jax.Array, q: jax.Array, gamma: float
-) -> tuple[jax.Array, jax.Array]:
-    """Alg. 4 lines 7-8 without w: sum_t gamma^t grad log pi u_t and sum_t gamma^t diag H q_t."""
+    policy: Policy,
+    theta: Params,
+    traj: Trajectory,
+    u: jax.Array,
+    q: jax.Array,
+    gamma: float,
+    curvature: str | None,
+) -> tuple[Params, Params | None]:
+    """Alg. 4 lines 7-8 without w: sum_t gamma^t grad log pi u_t and the curvature H.
+
+    H is sum_t gamma^t q_t diag hess log pi (``"hessian"``), sum_t gamma^t (-q_t) (grad log
+    pi)^2 (``"fisher"``), or not computed (``None``, for Adam).
+    """
     discount = gamma ** jnp.arange(traj.mask.shape[0], dtype=jnp.float32)
-    grad_rows = jax.vmap(policy.grad_log_prob_rows)(traj.dist, traj.val, traj.action)
-    hess_rows = jax.vmap(policy.hess_diag_rows)(traj.dist, traj.val)
-    g = scatter(policy.dim, traj.idx, grad_rows * (discount * u)[:, None, None])
-    h = scatter(policy.dim, traj.idx, hess_rows * (discount * q)[:, None, None])
-    return g, h
+    g = policy.score(theta, traj, discount * u)
+    if curvature == "hessian":
+        return g, policy.hessian(theta, traj, discount * q)
+    if curvature == "fisher":
+        return g, policy.fisher(theta, traj, -(discount * q))
+    return g, None
 
 
 def step_size(alpha: float, schedule: str, tau: float, power: float, i: jax.Array) -> jax.Array:
@@ -59,7 +92,40 @@ def diag_newton_step(
     0/0 arises even with ``damping = 0``.
     """
     i = state.i + 1
-    h_mean = state.h_mean + (h - state.h_mean) / i.astype(jnp.float32)
-    visited = h_mean > 0
-    step = alpha_i * g / jnp.where(visited, h_mean + damping, 1.0)
-    return PrimaryState(h_mean, i), jnp.where(visited, step, 0.0)
+    h_mean = jax.tree.map(lambda m, x: m + (x - m) / i.astype(jnp.float32), state.h_mean, h)
+
+    def leaf(g: jax.Array, h_mean: jax.Array) -> jax.Array:
+        visited = h_mean > 0
+        step = alpha_i * g / jnp.where(visited, h_mean + damping, 1.0)
+        return jnp.where(visited, step, 0.0)
+
+    return PrimaryState(h_mean, i), jax.tree.map(leaf, g, h_mean)
+
+
+@dataclass(frozen=True)
+class Primary:
+    """The primary optimisation's update rule: its state, and a step from g (and H)."""
+
+    curvature: str | None  # what ``gradient_and_hessian`` must compute; None for Adam
+    init: Callable[[Params], Any]
+    step: Callable[[Any, Params, Params | None], tuple[Any, Params]]
+
+
+def make_primary(config: Config, policy: Policy) -> Primary:
+    """``config.primary``'s rule: the diagonal Newton step of Alg. 4, or Adam (ascent)."""
+    if config.primary == "adam":
+        adam = optax.adam(config.adam_lr)
+
+        def adam_step(state: Any, g: Params, h: None) -> tuple[Any, Params]:
+            updates, state = adam.update(jax.tree.map(jnp.negative, g), state)
+            return state, updates
+
+        return Primary(None, adam.init, adam_step)
+
+    def newton_step(state: PrimaryState, g: Params, h: Params) -> tuple[PrimaryState, Params]:
+        alpha_i = step_size(
+            config.alpha, config.alpha_schedule, config.alpha_tau, config.alpha_power, state.i + 1
+        )
+        return diag_newton_step(state, g, h, alpha_i, config.damping)
+
+    return Primary(resolve_curvature(config.curvature, policy), init_primary, newton_step)

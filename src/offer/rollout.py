@@ -8,7 +8,7 @@ of ``BLOCK`` steps inside a while loop that stops once every episode of the batc
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -44,11 +44,12 @@ def episode_noise(
 
 
 def rollout_batch(
-    keys: jax.Array, task: Task, theta: jax.Array, z: jax.Array, owner: jax.Array | None = None
+    keys: jax.Array, task: Task, theta: Any, z: jax.Array, owner: jax.Array | None = None
 ) -> Trajectory:
     """Run a batch of episodes (leading axis B) until every one has ended or hit the cap.
 
-    ``keys`` and ``z`` have a leading axis B; episode b follows ``theta[owner[b]]`` (``owner``
+    ``keys`` and ``z`` have a leading axis B; episode b follows ``theta[owner[b]]`` (every leaf of
+    the policy's parameters indexed so; ``owner``
     defaults to ``arange(B)``, i.e. one theta per episode), so runs can share parameters
     without copying them. The while loop's condition is over the whole batch, which is why the
     batch is explicit here rather than left to ``vmap``. An environment stepped on the host
@@ -64,7 +65,8 @@ def rollout_batch(
 
     def step_one(state, t, noise_t, key_env_b, owner_b):
         idx, val = features(env.observation(state))
-        action, dist = policy.act(theta[owner_b], idx, val, noise_t)
+        params = jax.tree.map(lambda x: x[owner_b], theta)
+        action, dist = policy.act(params, idx, val, noise_t)
         alive = ~state.done & (t < horizon)
         new, penalty, _ = env.step(jax.random.fold_in(key_env_b, t), state, action)
         new = jax.tree.map(lambda a, b: jnp.where(alive, a, b), new, state)
@@ -100,7 +102,7 @@ def rollout_batch(
     return Trajectory(idx, val, action, dist, penalty, mask, z)
 
 
-def rollout(key: jax.Array, task: Task, theta: jax.Array, z: jax.Array) -> Trajectory:
+def rollout(key: jax.Array, task: Task, theta: Any, z: jax.Array) -> Trajectory:
     """Run one episode of at most ``task.env.max_steps`` steps from a reset with variables z."""
-    batch = rollout_batch(key[None], task, theta[None], z[None])
+    batch = rollout_batch(key[None], task, jax.tree.map(lambda x: x[None], theta), z[None])
     return jax.tree.map(lambda x: x[0], batch)

@@ -14,8 +14,8 @@ from offer.config import Config, ConfigError
 from offer.envs import MountainCar
 from offer.envs.robot_arm import RobotArm, RobotArmParams
 from offer.envvars import Bernoulli, Normal, Product
-from offer.features import ModulatedTileCoding, TileCoding
-from offer.policies import LinearGaussian, LinearSoftmax, Policy
+from offer.features import ModulatedTileCoding, Raw, TileCoding
+from offer.policies import MLP, Discrete, Gaussian, LinearGaussian, LinearSoftmax, Policy
 
 
 class TaskError(ConfigError):
@@ -33,7 +33,7 @@ class Task:
     name: str
     env: Any
     envvars: Product
-    features: TileCoding | ModulatedTileCoding
+    features: Any  # a feature map: obs -> (idx, val), with ``dim`` (see ``features.py``)
     policy: Policy
     defaults: Config = field(default_factory=Config)
     description: str = ""
@@ -72,6 +72,10 @@ def validate(task: Task) -> None:
     where = f"task {task.name!r}"
     if not isinstance(ev, Product):
         raise TaskError(f"{where}: envvars must be an offer.envvars.Product, got {type(ev)}")
+    if not isinstance(policy, Policy):
+        raise TaskError(
+            f"{where}: the policy must subclass offer.policies.Policy, got {type(policy)}"
+        )
     steps = getattr(env, "max_steps", None)
     if not isinstance(steps, int | np.integer) or steps < 1:
         raise TaskError(f"{where}: env.max_steps must be an int >= 1, got {steps!r}")
@@ -115,7 +119,7 @@ def validate(task: Task) -> None:
             f"{idx.shape} {idx.dtype} and {val.shape}"
         )
     noise = attempt("policy.noise(key, 1)", lambda k: policy.noise(k, 1), key)
-    theta = attempt("policy.init()", policy.init)
+    theta = attempt("policy.init(key)", policy.init, key)
     acted = attempt(
         "policy.act(theta, idx, val, noise)",
         policy.act,
@@ -148,6 +152,77 @@ def validate(task: Task) -> None:
         )
     if getattr(new_done, "shape", None) != ():
         raise TaskError(f"{where}: env.step's done must be a scalar, got shape {_shape(new_done)}")
+
+
+def observation_size(task: Task) -> int:
+    """The length of the observations the task's features read."""
+    env = task.env
+    if getattr(env, "host", False):
+        return int(env.obs_size) + (1 if env.observe else 0)
+    z = jax.ShapeDtypeStruct((task.envvars.size,), jnp.float32)
+    state = jax.eval_shape(env.reset, jax.random.PRNGKey(0), z)
+    return int(jax.eval_shape(env.observation, state).shape[0])
+
+
+def with_mlp(
+    task: Task,
+    hidden: tuple[int, ...] = (64, 64),
+    activation: str = "tanh",
+    normalize: bool = True,
+    log_std: float | None = None,
+    learn_std: bool = False,
+    use_bias: bool = True,
+) -> Task:
+    """The task with an MLP policy on its raw observations (``features.Raw``) in place of its
+    policy: a softmax over the same actions, or a Gaussian over the same action dimensions
+    whose log-std defaults to that of the task's Gaussian (else -0.5)."""
+    old = task.policy
+    discrete = isinstance(old, LinearSoftmax) or (isinstance(old, MLP) and old.discrete)
+    if discrete:
+        actions: Discrete | Gaussian = Discrete(old.n_actions)
+    else:
+        if log_std is None:
+            sigma = getattr(old, "sigma", None)
+            log_std = float(np.log(sigma)) if sigma else -0.5
+        actions = Gaussian(old.n_actions, float(log_std), bool(learn_std))
+    n = observation_size(task)
+    try:
+        policy = MLP(n, actions, tuple(hidden), activation, bool(normalize), bool(use_bias))
+    except ValueError as err:
+        raise TaskError(f"task {task.name!r}: {err}") from None
+    shape = "x".join(map(str, policy.hidden)) or "no hidden layer"
+    return replace(
+        task,
+        features=Raw(n),
+        policy=policy,
+        description=f"{task.description} [policy: MLP {shape} on the raw observations]",
+    )
+
+
+def with_policy(task: Task, spec: dict[str, Any]) -> Task:
+    """The task with the policy a record describes (``Policy.describe()``), e.g. an MLP put in
+    place by ``offer run --policy mlp``."""
+    if task.policy.describe() == spec:
+        return task
+    if spec.get("kind") != "mlp":
+        raise TaskError(
+            f"task {task.name!r} now has the policy {task.policy.describe()}, not the recorded "
+            f"{spec}"
+        )
+    return with_mlp(task, **mlp_fields(spec))
+
+
+def mlp_fields(spec: dict[str, Any]) -> dict[str, Any]:
+    """``with_mlp``'s arguments from an MLP's ``describe()``."""
+    actions = spec["actions"]
+    return {
+        "hidden": tuple(spec["hidden"]),
+        "activation": spec["activation"],
+        "normalize": spec["normalize"],
+        "log_std": actions.get("log_std"),
+        "learn_std": actions.get("learn_std", False),
+        "use_bias": spec["use_bias"],
+    }
 
 
 def _mountain_car(aliased: bool) -> Task:

@@ -28,13 +28,8 @@ from offer.config import Config
 from offer.critics import make_critic
 from offer.envvars import importance_weight
 from offer.evaluate import combine_strata, combined_se, evaluate_strata
-from offer.primary import (
-    PrimaryState,
-    diag_newton_step,
-    gradient_and_hessian,
-    init_primary,
-    step_size,
-)
+from offer.policies import Params
+from offer.primary import gradient_and_hessian, make_primary
 from offer.rollout import Trajectory, rollout_batch
 from offer.secondary import secondary_optimisation, trace_cov_grad
 from offer.tasks import Task
@@ -46,8 +41,8 @@ class RunState(NamedTuple):
     key: jax.Array
     eval_key: jax.Array  # the next evaluation's key
     last_eval_key: jax.Array  # the key the last evaluation used (to reproduce it, offer evaluate)
-    theta: jax.Array
-    primary: PrimaryState
+    theta: Params  # the policy's parameters (an array for linear policies, else a pytree)
+    primary: Any  # the primary optimiser's state: Newton's running H_M and i, or Adam's
     psi: jax.Array
     opt_state: optax.OptState
     critic: Any  # the critic's state: Alg. 1's baseline or Alg. 2's weights
@@ -76,6 +71,20 @@ class Trainer:
     learn_batch: Callable[[RunState, Trajectory], RunState]  # a batch of runs
 
 
+POLICY_INIT = 0x9E37  # folded into a run's key for its policy's initial parameters
+
+
+def weighted_mean(w: jax.Array, trees: Params) -> Params:
+    """mean_j w_j x_j over the leading axis of every leaf (Alg. 4 lines 7-8)."""
+    return jax.tree.map(lambda x: jnp.mean(w.reshape(-1, *[1] * (x.ndim - 1)) * x, axis=0), trees)
+
+
+def squared_norms(trees: Params) -> jax.Array:
+    """||g_j||^2 of each trajectory's gradient (a leading axis on every leaf), for Alg. 5."""
+    leaves = jax.tree.leaves(trees)
+    return sum(jnp.sum(x**2, axis=tuple(range(1, x.ndim))) for x in leaves)
+
+
 def chunk_lengths(episodes: int, eval_every: int) -> list[int]:
     """Iterations between evaluations: ``eval_every`` each, the last one shorter if need be."""
     full, rest = divmod(episodes, eval_every)
@@ -92,17 +101,18 @@ def make_train(task: Task, config: Config, chunk_length: int | None = None) -> T
     offer = config.algo == "offer"
     optimizer = optax.adam(config.proposal_lr, b1=config.proposal_b1, b2=config.proposal_b2)
     critic = make_critic(config, envvars.n_strata, task.env.max_steps, policy.dim)
+    primary = make_primary(config, policy)
 
     def init(key: jax.Array) -> RunState:
+        theta = policy.init(jax.random.fold_in(key, POLICY_INIT))
         key, eval_key = jax.random.split(key)
-        theta = policy.init()
         psi = envvars.psi_init(config.proposal_init, config.q_min) if offer else envvars.psi_true()
         return RunState(
             key,
             eval_key,
             eval_key,
             theta,
-            init_primary(theta),
+            primary.init(theta),
             psi,
             optimizer.init(psi),
             critic.init(),
@@ -116,29 +126,23 @@ def make_train(task: Task, config: Config, chunk_length: int | None = None) -> T
         log_p = jax.vmap(envvars.log_p)(trajs.z)
         log_f = jax.vmap(envvars.log_f, (None, 0))(state.psi, trajs.z)
         w = importance_weight(log_p, log_f) if offer else jnp.ones_like(log_p)
-        g_raw, h_raw = jax.vmap(gradient_and_hessian, (None, 0, 0, 0, None))(
-            policy, trajs, u, q, config.gamma
+        g_raw, h_raw = jax.vmap(gradient_and_hessian, (None, None, 0, 0, 0, None, None))(
+            policy, state.theta, trajs, u, q, config.gamma, primary.curvature
         )
-        g = jnp.mean(w[:, None, None] * g_raw, axis=0)
-        h = jnp.mean(w[:, None, None] * h_raw, axis=0)
-        alpha_i = step_size(
-            config.alpha,
-            config.alpha_schedule,
-            config.alpha_tau,
-            config.alpha_power,
-            state.primary.i + 1,
-        )
-        primary, d_theta = diag_newton_step(state.primary, g, h, alpha_i, config.damping)
+        g = weighted_mean(w, g_raw)
+        h = None if h_raw is None else weighted_mean(w, h_raw)
+        primary_state, d_theta = primary.step(state.primary, g, h)
+        theta = jax.tree.map(jnp.add, state.theta, d_theta)
         psi, opt_state = state.psi, state.opt_state
         if offer:
             grad_log_f = jax.vmap(envvars.grad_log_f, (None, 0))(psi, trajs.z)
-            grad = trace_cov_grad(w, jnp.sum(g_raw**2, axis=(1, 2)), grad_log_f)
+            grad = trace_cov_grad(w, squared_norms(g_raw), grad_log_f)
             psi, opt_state = secondary_optimisation(
                 optimizer, opt_state, psi, grad, envvars, config.q_min
             )
         return state._replace(
-            theta=state.theta + d_theta,
-            primary=primary,
+            theta=policy.update(theta, trajs),
+            primary=primary_state,
             psi=psi,
             opt_state=opt_state,
             critic=critic_state,

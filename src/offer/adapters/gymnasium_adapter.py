@@ -202,7 +202,8 @@ class GymnasiumEnv:
             )
             if jnp.issubdtype(key_reset.dtype, jax.dtypes.prng_key):
                 key_reset = jax.random.key_data(key_reset)
-            return key_reset, noise, theta[owner], jax.vmap(envvars.unflatten)(z)
+            owned = jax.tree.map(lambda x: x[owner], theta)
+            return key_reset, noise, owned, jax.vmap(envvars.unflatten)(z)
 
         def as_words(x: jax.Array) -> jax.Array:
             x = x.reshape(x.shape[0], -1).astype(_carrier(x.dtype))
@@ -216,7 +217,9 @@ class GymnasiumEnv:
         def plan(batch: int, n_z: int, theta: Any) -> tuple[tuple, Callable]:
             """Each field's (dtype, per-episode shape, carrier, word offset, words), and the
             jitted ``finish`` that turns the host's record, penalties and mask into arrays."""
-            theta = jax.ShapeDtypeStruct((batch, *theta.shape[1:]), theta.dtype)
+            theta = jax.tree.map(
+                lambda x: jax.ShapeDtypeStruct((batch, *x.shape[1:]), x.dtype), theta
+            )
             obs = jax.ShapeDtypeStruct((batch, self.obs_size), jnp.float32)
             z = jax.ShapeDtypeStruct((batch, n_z), jnp.float32)
             noise = jax.eval_shape(lambda k: policy.noise(k, 1), jax.random.PRNGKey(0))
@@ -251,7 +254,7 @@ class GymnasiumEnv:
         self,
         keys: jax.Array,
         task: Task,
-        theta: jax.Array,
+        theta: Any,
         z: jax.Array,
         owner: jax.Array | None = None,
     ) -> Trajectory:
@@ -267,7 +270,8 @@ class GymnasiumEnv:
                 f"{keys.shape}, {z.shape}, {owner.shape}"
             )
         start, step, plan = self._compiled(task.features, task.policy)
-        shapes = ("plan", batch, z.shape[1], *theta.shape[1:], str(theta.dtype), id(start))
+        layout = tuple((x.shape[1:], str(x.dtype)) for x in jax.tree.leaves(theta))
+        shapes = ("plan", batch, z.shape[1], jax.tree.structure(theta), layout, id(start))
         if shapes not in self._cache:
             self._cache[shapes] = plan(batch, z.shape[1], theta)
         fields, finish = self._cache[shapes]

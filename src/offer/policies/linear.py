@@ -1,22 +1,21 @@
-"""Linear policies over sparse features: log pi, its gradient and Hessian diagonal in theta.
+"""Linear policies over sparse features, with closed-form gradients and Hessian diagonals.
 
 theta has shape (dim, n_actions); ``val @ theta[idx]`` is the softmax's action preferences or
-the Gaussian's mean. Gradients and Hessian diagonals are returned as the rows they touch, shape
-(k, n_actions), to be scattered into ``theta``'s shape at ``idx`` (see ``scatter``); indices
-must be distinct within one state's features.
-
-A policy draws all its noise for an episode at once (``noise``) and then acts deterministically
-given the noise of a step (``act``), which returns the action and the distribution's
-parameters at that state (``dist``: probabilities, or the mean), as a trajectory stores them.
+the Gaussian's mean. Gradients, squared gradients and Hessian diagonals are formed as the rows
+a state touches, shape (k, n_actions), and scattered into theta's shape at ``idx`` (``scatter``);
+indices must be distinct within one state's features. These are the paper's policies; their
+sparse path is what keeps the built-in tasks fast (``offer bench``).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Any, ClassVar
 
 import jax
 import jax.numpy as jnp
+
+from offer.policies.base import Policy, categorical_from_uniform
 
 
 def scatter(dim: int, idx: jax.Array, rows: jax.Array) -> jax.Array:
@@ -27,35 +26,46 @@ def scatter(dim: int, idx: jax.Array, rows: jax.Array) -> jax.Array:
     )
 
 
-class Policy(Protocol):
-    """What the rollout and Alg. 4 need of a policy."""
+class LinearPolicy(Policy):
+    """What the linear policies share: theta = 0 at first, sums of per-step rows scattered."""
 
-    dim: int
-    n_actions: int
+    exact_hessian: ClassVar[bool] = True
 
-    def init(self) -> jax.Array: ...
-    def noise(self, key: jax.Array, steps: int) -> jax.Array: ...
-    def act(self, theta, idx, val, noise) -> tuple[jax.Array, jax.Array]: ...
-    def log_prob(self, theta, idx, val, action) -> jax.Array: ...
-    def grad_log_prob_rows(self, dist, val, action) -> jax.Array: ...
-    def hess_diag_rows(self, dist, val) -> jax.Array: ...
+    def init(self, key: jax.Array | None = None) -> jax.Array:
+        """theta = 0 (the uniform softmax, mean action 0); the key is not needed."""
+        return jnp.zeros((self.dim, self.n_actions), jnp.float32)
 
+    def grad_log_prob_rows(self, dist: jax.Array, val: jax.Array, a: jax.Array) -> jax.Array:
+        """Rows of grad_theta log pi(a|s)."""
+        raise NotImplementedError
 
-def categorical_from_uniform(pi: jax.Array, u: jax.Array) -> jax.Array:
-    """The action whose interval of pi's CDF contains the uniform u (exact categorical sampling)."""
-    return jnp.sum(u > jnp.cumsum(pi)[:-1]).astype(jnp.int32)
+    def hess_diag_rows(self, dist: jax.Array, val: jax.Array) -> jax.Array:
+        """Rows of diag(hess_theta log pi(a|s))."""
+        raise NotImplementedError
+
+    def _rows(self, traj: Any) -> jax.Array:
+        return jax.vmap(self.grad_log_prob_rows)(traj.dist, traj.val, traj.action)
+
+    def score(self, params: jax.Array, traj: Any, coef: jax.Array) -> jax.Array:
+        """sum_t coef_t grad log pi(a_t|s_t), from the sparse rows."""
+        return scatter(self.dim, traj.idx, self._rows(traj) * coef[:, None, None])
+
+    def fisher(self, params: jax.Array, traj: Any, coef: jax.Array) -> jax.Array:
+        """sum_t coef_t (grad log pi(a_t|s_t))^2, from the sparse rows (distinct indices)."""
+        return scatter(self.dim, traj.idx, self._rows(traj) ** 2 * coef[:, None, None])
+
+    def hessian(self, params: jax.Array, traj: Any, coef: jax.Array) -> jax.Array:
+        """sum_t coef_t diag hess log pi(a_t|s_t), from the sparse rows."""
+        rows = jax.vmap(self.hess_diag_rows)(traj.dist, traj.val)
+        return scatter(self.dim, traj.idx, rows * coef[:, None, None])
 
 
 @dataclass(frozen=True)
-class LinearSoftmax:
+class LinearSoftmax(LinearPolicy):
     """pi(a|s) = softmax_a(phi(s)^T theta) over ``n_actions`` discrete actions."""
 
     dim: int
     n_actions: int
-
-    def init(self) -> jax.Array:
-        """theta = 0: the uniform policy."""
-        return jnp.zeros((self.dim, self.n_actions), jnp.float32)
 
     def probs(self, theta: jax.Array, idx: jax.Array, val: jax.Array) -> jax.Array:
         """Action probabilities pi(.|s)."""
@@ -82,18 +92,23 @@ class LinearSoftmax:
         """Rows of diag(hess_theta log pi(a|s)): -val_k^2 pi_b (1 - pi_b), the same for all a."""
         return -(val**2)[:, None] * (pi * (1.0 - pi))
 
+    def describe(self) -> dict[str, Any]:
+        """Kind and sizes, for config.json."""
+        return {
+            "kind": "linear",
+            "actions": "softmax",
+            "dim": self.dim,
+            "n_actions": self.n_actions,
+        }
+
 
 @dataclass(frozen=True)
-class LinearGaussian:
+class LinearGaussian(LinearPolicy):
     """pi(a|s) = N(a; theta^T phi(s), sigma^2 I) over ``n_actions`` continuous action dimensions."""
 
     dim: int
     n_actions: int
     sigma: float
-
-    def init(self) -> jax.Array:
-        """theta = 0: mean action 0 everywhere."""
-        return jnp.zeros((self.dim, self.n_actions), jnp.float32)
 
     def mean(self, theta: jax.Array, idx: jax.Array, val: jax.Array) -> jax.Array:
         """The mean action theta^T phi(s)."""
@@ -120,3 +135,13 @@ class LinearGaussian:
     def hess_diag_rows(self, mu: jax.Array, val: jax.Array) -> jax.Array:
         """Rows of diag(hess_theta log pi(a|s)): -val_k^2 / sigma^2, for every action dim."""
         return jnp.broadcast_to(-(val**2)[:, None] / self.sigma**2, (val.shape[0], mu.shape[0]))
+
+    def describe(self) -> dict[str, Any]:
+        """Kind, sizes and sigma, for config.json."""
+        return {
+            "kind": "linear",
+            "actions": "gaussian",
+            "dim": self.dim,
+            "n_actions": self.n_actions,
+            "sigma": self.sigma,
+        }
