@@ -3,6 +3,14 @@
 Counting: ``env_steps`` are the steps the learner used, i.e. steps taken before each training
 episode ended (padding of a fixed-length loop and evaluation episodes are not counted). Compile
 time is measured separately (ahead-of-time ``lower().compile()``) and excluded from rates.
+Every row names its ``policy`` and ``primary``; ``xla_mib`` is XLA's own memory estimate of the
+compiled training chunk (temporaries + arguments + outputs - donated aliases, summed over the
+devices the runs are split across), and ``peak_rss_mib`` the benchmark process's peak so far.
+
+Next to the linear-policy rows, an MLP (64, 64) policy on the raw observations (running
+normalisation; curvature "auto", i.e. the Fisher form) is timed at 48 and 256 runs, and with
+Adam in place of Newton at 48 runs; each MLP row runs in a fresh subprocess, so that its
+``peak_rss_mib`` is that row's alone.
 
 The Gymnasium adapter's rows (``bench_host``) time ``rollout_batch`` of B episodes of
 CartPole-v1 (ragged: a random policy drops the pole after 10 to 100 steps) and Pendulum-v1
@@ -20,6 +28,8 @@ import json
 import os
 import platform
 import resource
+import subprocess
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -29,7 +39,8 @@ import numpy as np
 
 from offer import reference
 from offer.config import Config
-from offer.tasks import Task, make
+from offer.primary import resolve_curvature
+from offer.tasks import Task, make, with_mlp
 from offer.train import make_train, parallel_over_runs, run_keys
 
 RUNS = (1, 8, 48, 256)
@@ -37,6 +48,9 @@ TASK = "mountain-car-unaliased"
 HOST_ENVS = ("CartPole-v1", "Pendulum-v1")  # ragged episodes (random policy), fixed length
 HOST_BATCHES = (16, 64)
 GYMNAX_BATCH = 1024
+MLP_HIDDEN = (64, 64)
+MLP_RUNS = (48, 256)  # Newton (Fisher curvature)
+MLP_ADAM_RUNS = (48,)  # Adam: the MLP's cost without curvature
 
 
 def peak_rss_mib() -> float:
@@ -63,16 +77,43 @@ def machine() -> dict[str, Any]:
     }
 
 
+def policy_label(task: Task) -> str:
+    """``linear``, or ``mlp`` and the hidden widths (``mlp 64x64``)."""
+    hidden = getattr(task.policy, "hidden", None)
+    if hidden is None:
+        return "linear"
+    return "mlp " + ("x".join(map(str, hidden)) or "no hidden layer")
+
+
+def xla_memory_mib(compiled: Any, devices: int) -> dict[str, float | None]:
+    """XLA's memory estimate of a compiled function, in MiB: temporaries + arguments + outputs
+    less the outputs that reuse donated arguments, per device and over ``devices`` devices."""
+    try:
+        stats = compiled.memory_analysis()
+    except Exception:  # noqa: BLE001 - not every backend implements it
+        stats = None
+    parts = [
+        getattr(stats, name, None)
+        for name in ("temp_size_in_bytes", "argument_size_in_bytes", "output_size_in_bytes")
+    ]
+    if stats is None or any(part is None for part in parts):
+        return {"xla_mib": None, "xla_mib_per_device": None}
+    per_device = (sum(parts) - (getattr(stats, "alias_size_in_bytes", 0) or 0)) / 2**20
+    return {"xla_mib": per_device * devices, "xla_mib_per_device": per_device}
+
+
 def bench_offer(task: Task, config: Config, runs: int) -> dict[str, Any]:
     """Time ``config.episodes`` episodes of full OFFER training for ``runs`` vmapped runs."""
     trainer = make_train(task, config)
     state = jax.jit(jax.vmap(trainer.init))(run_keys(0, runs))
     evaluate, state = parallel_over_runs(trainer.evaluate, state, None)
     chunk, _ = parallel_over_runs(trainer.chunk, state, None)
+    devices = len(state.key.sharding.device_set)
     start = time.perf_counter()
     chunk = chunk.lower(state).compile()
     evaluate = evaluate.lower(state).compile()
     compile_s = time.perf_counter() - start
+    memory = xla_memory_mib(chunk, devices)
     state, _ = evaluate(state)
     jax.block_until_ready(state)
     start = time.perf_counter()
@@ -87,7 +128,11 @@ def bench_offer(task: Task, config: Config, runs: int) -> dict[str, Any]:
     jax.block_until_ready(state)
     train_s = time.perf_counter() - start
     used = int(np.sum(state.env_steps)) - steps_before
+    newton = config.primary == "newton"
     return {
+        "policy": policy_label(task),
+        "primary": config.primary,
+        "curvature": resolve_curvature(config.curvature, task.policy) if newton else None,
         "runs": runs,
         "episodes_per_run": config.episodes,
         "env_steps": used,
@@ -96,8 +141,53 @@ def bench_offer(task: Task, config: Config, runs: int) -> dict[str, Any]:
         "s_per_1000_episodes_per_run": train_s / config.episodes * 1000,
         "compile_s": compile_s,
         "eval_share": min(1.0, eval_s * chunks / train_s),
+        "devices": devices,
+        **memory,
         "peak_rss_mib": peak_rss_mib(),
+        "rss_scope": "process so far",
     }
+
+
+def mlp_task(hidden: tuple[int, ...] = MLP_HIDDEN) -> Task:
+    """The benchmark's task with an MLP policy on the raw observations (running normalisation)."""
+    return with_mlp(make(TASK), hidden=tuple(hidden))
+
+
+def bench_mlp_row(spec: dict[str, Any]) -> dict[str, Any]:
+    """One MLP row, in this process: ``spec`` has ``hidden``, ``config`` (a dict), ``runs``."""
+    config = Config(**spec["config"]).validated()
+    return bench_offer(mlp_task(tuple(spec["hidden"])), config, int(spec["runs"]))
+
+
+_CHILD = (
+    "import json, sys\n"
+    "from offer.bench import bench_mlp_row\n"
+    "row = bench_mlp_row(json.loads(sys.argv[1]))\n"
+    "print('OFFER-BENCH-ROW ' + json.dumps(row))\n"
+)
+
+
+def bench_mlp_isolated(
+    config: Config, runs: int, hidden: tuple[int, ...] = MLP_HIDDEN, log=print
+) -> dict[str, Any]:
+    """``bench_mlp_row`` in a fresh Python process (same environment, ``XLA_FLAGS`` included, so
+    the same devices), so that its peak RSS is the row's alone; in this process if that fails."""
+    spec = {"hidden": list(hidden), "config": config.to_dict(), "runs": runs}
+    proc = subprocess.run(
+        [sys.executable, "-c", _CHILD, json.dumps(spec)],
+        env=dict(os.environ),
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    for line in reversed(proc.stdout.splitlines()):
+        if proc.returncode == 0 and line.startswith("OFFER-BENCH-ROW "):
+            row = json.loads(line.split(" ", 1)[1])
+            row["rss_scope"] = "own process"
+            return row
+    tail = (proc.stderr.strip().splitlines() or ["no output"])[-1]
+    log(f"  mlp row in a subprocess failed (exit {proc.returncode}: {tail}); timing it here")
+    return bench_mlp_row(spec)
 
 
 def bench_numpy(task: Task, config: Config, seconds: float) -> dict[str, Any]:
@@ -275,15 +365,24 @@ def run_benchmark(
     log=print,
     host_batches: tuple[int, ...] = HOST_BATCHES,
     host_seconds: float = 4.0,
+    mlp_runs: tuple[int, ...] = MLP_RUNS,
+    mlp_adam_runs: tuple[int, ...] = MLP_ADAM_RUNS,
 ) -> dict[str, Any]:
-    """The whole benchmark: OFFER at each runs value, both peers, then the Gymnasium adapter
-    against raw Gymnasium (``bench_host``; no rows if ``host_batches`` is empty)."""
+    """The whole benchmark: OFFER (linear policy) at each runs value, the MLP policy (Newton at
+    ``mlp_runs``, Adam at ``mlp_adam_runs``, each row in a fresh process), both peers, then the
+    Gymnasium adapter against raw Gymnasium (``bench_host``; no rows if ``host_batches`` is
+    empty)."""
     task = make(TASK)
     config = Config(episodes=episodes, eval_every=min(episodes, Config().eval_every)).validated()
     rows = []
     for r in runs:
         rows.append(bench_offer(task, config, r))
         log(f"  runs {r:>4}: {rows[-1]['env_steps_per_s']:.3g} steps/s")
+    mlp_rows = []
+    for primary, mlp_r in [("newton", r) for r in mlp_runs] + [("adam", r) for r in mlp_adam_runs]:
+        mlp_rows.append(bench_mlp_isolated(config.replace(primary=primary), mlp_r, log=log))
+        row = mlp_rows[-1]
+        log(f"  {row['policy']} {primary} runs {mlp_r:>4}: {row['env_steps_per_s']:.3g} steps/s")
     numpy_peer = bench_numpy(task, config, numpy_seconds)
     gym_peer = bench_gymnasium(gym_steps)
     host = bench_host(host_batches, host_seconds) if host_batches else []
@@ -306,7 +405,7 @@ def run_benchmark(
         "task": TASK,
         "algo": "offer",
         "machine": machine(),
-        "offer": rows,
+        "offer": rows + mlp_rows,
         "numpy": numpy_peer,
         "gymnasium": gym_peer,
         "ratios_at_runs": ref["runs"],
@@ -325,16 +424,33 @@ def format_table(result: dict[str, Any]) -> str:
         f"OFFER training on {result['task']} ({m['cpu']}, {m['cores']} cores, "
         f"JAX {m['jax']} {m['backend']})",
         "",
-        "| runs | used env steps/s | s per 1,000 episodes per run | compile s | "
-        "eval share | peak RSS MiB |",
-        "|---:|---:|---:|---:|---:|---:|",
+        "| policy | primary | runs | used env steps/s | s per 1,000 episodes per run | "
+        "compile s | eval share | XLA MiB | peak RSS MiB |",
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|",
     ]
+    cumulative = False
     for row in result["offer"]:
+        primary = row.get("primary", "newton")
+        if row.get("curvature"):
+            primary += f" ({row['curvature']})"
+        xla = row.get("xla_mib")
+        own = row.get("rss_scope") == "own process"
+        cumulative |= not own
         lines.append(
-            f"| {row['runs']} | {row['env_steps_per_s']:,.0f} | "
+            f"| {row.get('policy', 'linear')} | {primary} | {row['runs']} | "
+            f"{row['env_steps_per_s']:,.0f} | "
             f"{row['s_per_1000_episodes_per_run']:.2f} | {row['compile_s']:.1f} | "
-            f"{row['eval_share']:.1%} | {row['peak_rss_mib']:,.0f} |"
+            f"{row['eval_share']:.1%} | {'n/a' if xla is None else f'{xla:,.1f}'} | "
+            f"{row['peak_rss_mib']:,.0f}{'' if own else '*'} |"
         )
+    lines += [
+        "",
+        "XLA MiB: XLA's estimate for the compiled training chunk (temporaries + arguments + "
+        "outputs - donated), over all devices. MLP rows: raw observations, running "
+        "normalisation, each row timed in a fresh process whose peak RSS is the row's alone.",
+    ]
+    if cumulative:
+        lines.append("* peak RSS of the benchmark process so far (earlier rows included).")
     gym = result["gymnasium"]["env_steps_per_s"]
     lines += [
         "",

@@ -42,7 +42,7 @@ class Config:
     alpha_tau: float = 1000.0
     alpha_power: float = 0.6
     damping: float = 1e-2
-    adam_lr: float = 1e-2
+    adam_lr: float = 1e-3
     baseline_lr: float = 0.05
     critic_lr: float = 0.01
     critic_lambda: float = 0.9

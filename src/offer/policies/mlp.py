@@ -151,7 +151,7 @@ class MLP(Policy):
         """The Gaussian's log standard deviations (A,)."""
         if self.actions.learn_std:
             return params["log_std"]
-        return jnp.full((self.actions.n,), self.actions.log_std, jnp.float32)
+        return jnp.full((self.actions.n,), self.actions.log_std)
 
     def noise(self, key: jax.Array, steps: int) -> jax.Array:
         """One uniform per step (discrete), or a standard normal vector per step."""
