@@ -80,9 +80,13 @@ def test_per_layer_fisher_equals_per_step_autodiff(name):
         per_step = jax.vmap(jax.grad(policy.log_prob), (None, 0, 0, 0))(
             params, traj.idx, traj.val, traj.action
         )
-        score = policy.score(params, traj, coef)
-        for s, g in zip(jax.tree.leaves(score), jax.tree.leaves(per_step), strict=True):
-            np.testing.assert_allclose(s, jnp.tensordot(coef, g, axes=1), rtol=1e-10, atol=1e-12)
+        fused, fused_fisher = policy.score_and_fisher(params, traj, coef, coef)
+        for score in (policy.score(params, traj, coef), fused):
+            for s, g in zip(jax.tree.leaves(score), jax.tree.leaves(per_step), strict=True):
+                expected = jnp.tensordot(coef, g, axes=1)
+                np.testing.assert_allclose(s, expected, rtol=1e-10, atol=1e-12)
+        for a, b in zip(jax.tree.leaves(fused_fisher), jax.tree.leaves(slow), strict=True):
+            np.testing.assert_allclose(a, b, rtol=1e-10, atol=1e-12)
 
 
 def test_running_statistics_are_not_learned():

@@ -24,6 +24,7 @@ from offer.experiment import (
 )
 from offer.loading import load_task
 from offer.plots import plot_results
+from offer.primary import resolve_curvature
 from offer.tasks import Task, TaskError, make, mlp_fields, registered, tasks, with_mlp, with_policy
 
 DEMO = {"task": "mountain-car-unaliased", "runs": 48, "episodes": 3000, "eval_every": 250}
@@ -138,6 +139,7 @@ def _configs(task: Task, args: argparse.Namespace, record: dict[str, Any]) -> li
         for algo in algos:
             base = task.defaults.replace(**recorded.get(algo, {}))
             configs.append(base.replace(**changes, algo=algo))
+            resolve_curvature(configs[-1].curvature, task.policy)  # fits the policy?
         return configs
     except ConfigError as err:
         raise UsageError(str(err)) from None

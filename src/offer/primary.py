@@ -68,11 +68,11 @@ def gradient_and_hessian(
     pi)^2 (``"fisher"``), or not computed (``None``, for Adam).
     """
     discount = gamma ** jnp.arange(traj.mask.shape[0], dtype=jnp.float32)
+    if curvature == "fisher":
+        return policy.score_and_fisher(theta, traj, discount * u, -(discount * q))
     g = policy.score(theta, traj, discount * u)
     if curvature == "hessian":
         return g, policy.hessian(theta, traj, discount * q)
-    if curvature == "fisher":
-        return g, policy.fisher(theta, traj, -(discount * q))
     return g, None
 
 

@@ -99,6 +99,12 @@ class Policy:
 
         return jax.lax.scan(body, zeros_like_tree(params), xs)[0]
 
+    def score_and_fisher(
+        self, params: Params, traj: Any, coef_g: jax.Array, coef_h: jax.Array
+    ) -> tuple[Params, Params]:
+        """``score`` with ``coef_g`` and ``fisher`` with ``coef_h`` (a subclass may share work)."""
+        return self.score(params, traj, coef_g), self.fisher(params, traj, coef_h)
+
     def hessian(self, params: Params, traj: Any, coef: jax.Array) -> Params:
         """sum_t coef_t diag hess log pi(a_t|s_t), for policies with a closed form."""
         raise NotImplementedError(

@@ -14,6 +14,7 @@ training (updated after each batch by ``update``, outside the gradient), clipped
 gradient is the outer product of its input x_t and the backpropagated error delta_t at its
 output, so sum_t c_t (grad)^2 = (x^2)^T (c delta^2), and one backward pass (``flax``'s
 ``perturb``) gives every delta_t. Memory is that of the activations, not T copies of params.
+The same pass gives the score, x^T (c delta) (``score_and_fisher``).
 """
 
 from __future__ import annotations
@@ -184,6 +185,13 @@ class MLP(Policy):
 
     def fisher(self, params: Params, traj: Any, coef: jax.Array) -> Params:
         """sum_t coef_t (grad log pi(a_t|s_t))^2, exactly, from per-layer inputs and errors."""
+        return self.score_and_fisher(params, traj, None, coef)[1]
+
+    def score_and_fisher(
+        self, params: Params, traj: Any, coef_g: jax.Array | None, coef_h: jax.Array
+    ) -> tuple[Params | None, Params]:
+        """sum_t coef_g_t grad log pi and sum_t coef_h_t (grad log pi)^2 from one backward pass:
+        a dense layer's are x^T (c delta) and (x^2)^T (c delta^2) (skipped if coef_g is None)."""
         x = jax.vmap(self.inputs, (None, 0, 0))(params, traj.idx, traj.val)
         steps = x.shape[0]
         widths = [*self.hidden, self.actions.n]
@@ -206,19 +214,23 @@ class MLP(Policy):
             return jnp.sum(self._log_prob_out(out, traj.action, log_std)), sown["inputs"]
 
         delta, sown = jax.grad(total, has_aux=True)(zeros)
-        net = {}
-        for name in names:
-            inputs = sown[f"{name}_input"][0]
-            error2 = coef[:, None] * delta["net"][f"{name}_output"] ** 2
-            net[name] = {"kernel": (inputs**2).T @ error2}
-            if self.use_bias:
-                net[name]["bias"] = jnp.sum(error2, axis=0)
-        result = {"net": net}
-        if "log_std" in params:
-            result["log_std"] = coef @ delta["log_std"] ** 2
-        if "obs" in params:
-            result["obs"] = jax.tree.map(jnp.zeros_like, params["obs"])
-        return result
+
+        def sums(coef: jax.Array, power: int) -> Params:
+            net = {}
+            for name in names:
+                inputs = sown[f"{name}_input"][0] ** power
+                error = coef[:, None] * delta["net"][f"{name}_output"] ** power
+                net[name] = {"kernel": inputs.T @ error}
+                if self.use_bias:
+                    net[name]["bias"] = jnp.sum(error, axis=0)
+            result = {"net": net}
+            if "log_std" in params:
+                result["log_std"] = coef @ delta["log_std"] ** power
+            if "obs" in params:
+                result["obs"] = jax.tree.map(jnp.zeros_like, params["obs"])
+            return result
+
+        return (None if coef_g is None else sums(coef_g, 1)), sums(coef_h, 2)
 
     def update(self, params: Params, trajs: Any) -> Params:
         """Merge the inputs of a batch's steps (mask-weighted) into the running statistics."""
