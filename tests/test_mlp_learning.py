@@ -1,0 +1,31 @@
+"""Learning with a neural policy (slow): an MLP (64, 64) on raw observations, 16 runs.
+
+On the unaliased mountain car OFFER's combined penalty must be below PG's beyond 2 s.e. (of the
+difference of two independent means) with both primary optimisers: the diagonal Newton step
+with the Fisher curvature and Adam. The seed is fixed; the threshold is the issue's.
+"""
+
+import numpy as np
+import pytest
+
+import offer
+from offer.tasks import with_mlp
+
+pytestmark = pytest.mark.slow
+RUNS = 16
+
+
+def final_penalties(task, **changes):
+    out = {}
+    for algo in ("offer", "pg"):
+        config = task.defaults.replace(algo=algo, **changes)
+        out[algo] = offer.train(task, config, runs=RUNS, seed=0).penalty[:, -1]
+    return out["offer"], out["pg"]
+
+
+@pytest.mark.parametrize("primary", ["newton", "adam"])
+def test_offer_beats_pg_with_a_network_on_mountain_car(primary):
+    task = with_mlp(offer.make("mountain-car-unaliased"), hidden=(64, 64))
+    j_offer, j_pg = final_penalties(task, primary=primary)
+    se = np.sqrt(j_offer.var(ddof=1) / RUNS + j_pg.var(ddof=1) / RUNS)
+    assert j_pg.mean() - j_offer.mean() > 2 * se, (j_offer.mean(), j_pg.mean(), se)
