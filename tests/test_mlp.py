@@ -325,3 +325,31 @@ def test_a_user_policy_needs_only_log_prob_and_act():
     curves = offer.train(task, offer.Config(episodes=20, eval_every=10), runs=2)
     assert np.all(np.isfinite(curves.penalty))
     assert np.any(np.asarray(curves.final_state.theta["w"]) != 0)
+
+
+def _owner_check(task):
+    """Each episode's recorded pi(.|s_t) is its own owner's network at the recorded input."""
+    from offer.rollout import rollout_batch
+
+    params = [_random_params(task.policy, jax.random.PRNGKey(s)) for s in (10, 11)]
+    theta = jax.tree.map(lambda *x: jnp.stack(x), *params)
+    owner = jnp.asarray([1, 0, 1])
+    z = jnp.zeros((3, task.envvars.size), jnp.float32)
+    trajs = rollout_batch(jax.random.split(jax.random.PRNGKey(0), 3), task, theta, z, owner)
+    for b, o in enumerate(owner.tolist()):
+        t = int(trajs.mask[b].sum()) - 1
+        expected = task.policy.act(params[o], trajs.idx[b, t], trajs.val[b, t], 0.5)[1]
+        np.testing.assert_allclose(trajs.dist[b, t], expected, rtol=1e-5, atol=1e-6)
+
+
+def test_each_episode_follows_its_own_network_jax_rollout(unaliased):
+    _owner_check(offer.with_mlp(unaliased, hidden=(6,)))
+
+
+def test_each_episode_follows_its_own_network_gymnasium_and_features_default_to_raw():
+    pytest.importorskip("gymnasium")
+    ev = Product(heavy=Bernoulli(0.5))
+    policy = MLP(3, Gaussian(1, log_std=-1.0, learn_std=True), hidden=(5,))
+    task = offer.adapters.gymnasium("Pendulum-v1", ev, apply=lambda env, z: None, policy=policy)
+    assert task.features == Raw(3)
+    _owner_check(task)

@@ -62,7 +62,8 @@ from offer.adapters.common import (
 )
 from offer.config import ConfigError
 from offer.envvars import Product
-from offer.features import TileCoding
+from offer.features import Raw, TileCoding
+from offer.policies import MLP
 from offer.rollout import Trajectory, episode_noise
 from offer.tasks import Task, first_line
 
@@ -463,7 +464,10 @@ def make_task(
         observe = tuple(observe)
         copies = check_observed(envvars, observe)
         obs_space, action_space = env.observation_space, env.action_space
-        if features is None:
+        if features is None and isinstance(policy, MLP):  # a network reads the raw observation
+            size = int(np.prod(obs_space.shape)) + (1 if observe else 0)
+            features = Raw(size)
+        elif features is None:
             with np.errstate(invalid="ignore"):  # inf + -inf in unbounded entries: ignored
                 features = _default_features(obs_space, copies)
         if policy is None:

@@ -20,6 +20,7 @@ from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from offer.adapters.common import (
     check_observed,
@@ -30,6 +31,8 @@ from offer.adapters.common import (
 )
 from offer.config import ConfigError
 from offer.envvars import Product
+from offer.features import Raw
+from offer.policies import MLP
 from offer.tasks import Task, TaskError, first_line
 
 
@@ -151,7 +154,9 @@ def make_task(
     observe = tuple(observe)
     copies = check_observed(envvars, observe)
     space = env.observation_space(params)
-    if features is None:
+    if features is None and isinstance(policy, MLP):  # a network reads the raw observation
+        features = Raw(int(np.prod(space.shape)) + (1 if observe else 0))
+    elif features is None:
         features = default_features(space.low, space.high, copies)
     action_space = env.action_space(params)
     if policy is None:
