@@ -330,3 +330,10 @@ def test_register_envs_and_gymnasium_make():
     via_module = gymnasium.make("offer.adapters.export:offer/RobotArm-v0", p={"near": 0.25})
     assert via_module.unwrapped.task.envvars.members["near"].p == 0.25
     assert via_module.reset(seed=0)[1]["offer_z"]["near"] in (0.0, 1.0)
+
+
+@pytest.mark.parametrize("name", ["mountain-car-unaliased", "robot-arm"])
+def test_tasks_with_a_network_policy_keep_their_spaces(name):
+    linear, network = to_gymnasium(offer.make(name)), to_gymnasium(offer.with_mlp(offer.make(name)))
+    assert network.action_space == linear.action_space
+    assert network.observation_space == linear.observation_space

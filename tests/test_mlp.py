@@ -71,6 +71,7 @@ def test_per_layer_fisher_equals_per_step_autodiff(name):
         coef = jax.random.uniform(
             jax.random.PRNGKey(2), (STEPS,), jnp.float64, minval=-1.0, maxval=2.0
         )
+        coef_h = jax.random.uniform(jax.random.PRNGKey(3), (STEPS,), jnp.float64)
         fast = policy.fisher(params, traj, coef)
         slow = Policy.fisher(policy, params, traj, coef)  # per-step jax.grad, chunked
         assert jax.tree.structure(fast) == jax.tree.structure(params)
@@ -80,7 +81,8 @@ def test_per_layer_fisher_equals_per_step_autodiff(name):
         per_step = jax.vmap(jax.grad(policy.log_prob), (None, 0, 0, 0))(
             params, traj.idx, traj.val, traj.action
         )
-        fused, fused_fisher = policy.score_and_fisher(params, traj, coef, coef)
+        fused, fused_fisher = policy.score_and_fisher(params, traj, coef, coef_h)
+        slow = Policy.fisher(policy, params, traj, coef_h)
         for score in (policy.score(params, traj, coef), fused):
             for s, g in zip(jax.tree.leaves(score), jax.tree.leaves(per_step), strict=True):
                 expected = jnp.tensordot(coef, g, axes=1)
@@ -231,6 +233,7 @@ def test_network_on_one_hot_tiles_trains_like_the_linear_path(unaliased, episode
     network = offer.train(_as_network(unaliased), config, runs=2, seed=3)
     np.testing.assert_allclose(network.penalty, linear.penalty, rtol=1e-4)
     np.testing.assert_allclose(network.q, linear.q, rtol=1e-4)
+    assert np.abs(linear.final_state.theta).max() > 1e-3  # both paths moved, and alike
     np.testing.assert_allclose(
         network.final_state.theta["net"]["out"]["kernel"],
         linear.final_state.theta,
@@ -353,3 +356,24 @@ def test_each_episode_follows_its_own_network_gymnasium_and_features_default_to_
     task = offer.adapters.gymnasium("Pendulum-v1", ev, apply=lambda env, z: None, policy=policy)
     assert task.features == Raw(3)
     _owner_check(task)
+
+
+def test_newton_with_fisher_curvature_ascends_for_a_network(unaliased):
+    """H >= 0 everywhere (and not all 0), so the diagonal Newton step has d_theta . g > 0."""
+    from offer.critics import critic_reinforce
+    from offer.primary import diag_newton_step, gradient_and_hessian, init_primary
+
+    task = offer.with_mlp(unaliased, hidden=(8,))
+    params = _random_params(task.policy, jax.random.PRNGKey(12), scale=0.3)
+    traj = rollout(jax.random.PRNGKey(1), task, params, jnp.ones((1,)))
+    u, q = critic_reinforce(traj, jnp.zeros(traj.mask.shape), 1.0)
+    g, h = gradient_and_hessian(task.policy, params, traj, u, q, 1.0, "fisher")
+    leaves = jax.tree.leaves(h)
+    assert all(np.all(np.asarray(x) >= 0) for x in leaves)
+    assert sum(float(np.sum(x)) for x in leaves) > 0
+    _, step = diag_newton_step(init_primary(params), g, h, jnp.asarray(0.05), 1e-2)
+    ascent = sum(
+        float(jnp.vdot(a, b))
+        for a, b in zip(jax.tree.leaves(step), jax.tree.leaves(g), strict=True)
+    )
+    assert ascent > 0

@@ -91,6 +91,8 @@ def test_a_gaussian_network_keeps_the_tasks_exploration(tmp_path):
         (["--policy", "mlp", "--set", "curvature=hessian"], "curvature='hessian' needs"),
         (["--policy", "mlp", "--set", "primary=sgd"], "unknown primary 'sgd'"),
         (["--policy", "cnn"], "invalid choice: 'cnn'"),
+        (["--policy", "mlp", "--set", "log_std=-1"], "for continuous actions only"),
+        (["--policy", "mlp", "--set", "hidden=0"], "hidden widths must be >= 1"),
     ],
 )
 def test_bad_policy_arguments_exit_2_with_one_line(extra, message, capsys, tmp_path):
@@ -99,3 +101,71 @@ def test_bad_policy_arguments_exit_2_with_one_line(extra, message, capsys, tmp_p
     err = capsys.readouterr().err
     assert message in err and len(err.strip().splitlines()) == 1
     assert not out.exists()
+
+
+def test_adam_ignores_the_curvature(tmp_path):
+    out = tmp_path / "adam"
+    argv = ["run", *MLP_RUN, "--set", "primary=adam", "--set", "curvature=hessian"]
+    assert main([*argv, "--algo", "pg", "--out", str(out)]) == 0
+
+
+def test_a_named_task_takes_a_recorded_networks_fields_only(mlp_run, tmp_path):
+    """--config from an MLP run on another task: that task gets the same kind of network;
+    --config from a linear run on another task: the named task keeps its own policy."""
+    out = tmp_path / "other"
+    config = str(mlp_run / "config.json")
+    assert main(["run", "mountain-car-aliased", "--config", config, "--out", str(out)]) == 0
+    spec = json.loads((out / "config.json").read_text())["policy"]
+    assert spec["kind"] == "mlp" and spec["hidden"] == [8, 4] and spec["obs_dim"] == 2
+    linear = tmp_path / "linear"
+    assert main(["run", "mountain-car-unaliased", *FAST, "--algo", "pg", "--out", str(linear)]) == 0
+    again = tmp_path / "again"
+    argv = ["run", "mountain-car-aliased", "--config", str(linear / "config.json")]
+    assert main([*argv, "--out", str(again)]) == 0
+    assert json.loads((again / "config.json").read_text())["policy"]["kind"] == "linear"
+
+
+def test_a_user_network_over_its_own_features_is_resumed_as_it_is(tmp_path):
+    """An MLP over the task's tile coding (not the raw observation) comes back unchanged."""
+    task_file = tmp_path / "tiles.py"
+    task_file.write_text(
+        "import dataclasses, offer\n"
+        "from offer.policies import MLP, Discrete\n"
+        "def make_task():\n"
+        "    t = offer.make('mountain-car-unaliased')\n"
+        "    net = MLP(t.features.dim, Discrete(3), hidden=(4,), normalize=False)\n"
+        "    return dataclasses.replace(t, name='tiles', policy=net)\n"
+    )
+    out = tmp_path / "res"
+    argv = ["run", f"{task_file}:make_task", *FAST, "--algo", "pg", "--checkpoint-every", "1"]
+    assert main([*argv, "--out", str(out)]) == 0
+    again = tmp_path / "again"
+    assert main(["run", "--config", str(out / "config.json"), "--out", str(again)]) == 0
+    assert (again / "curves.csv").read_text() == (out / "curves.csv").read_text()
+    assert load_policy(again, "pg").task.policy.dim == 392
+
+
+@pytest.mark.parametrize(
+    ("policy", "message"),
+    [
+        ('policy = "mlp"', "policy must be a table"),
+        ('[policy]\nkind = "mlp"\nhidden = [8]\nwidth = 3', "unknown field(s) of the recorded"),
+    ],
+)
+def test_a_bad_policy_in_a_toml_record_exits_2(policy, message, tmp_path, capsys):
+    record = tmp_path / "run.toml"
+    record.write_text(f'task = "mountain-car-unaliased"\nruns = 2\n{policy}\n')
+    assert main(["run", "--config", str(record), "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err
+    assert message in err and len(err.strip().splitlines()) == 1
+
+
+def test_a_partial_policy_table_takes_the_defaults(tmp_path):
+    record = tmp_path / "run.toml"
+    record.write_text(
+        'task = "mountain-car-unaliased"\nruns = 2\n[policy]\nkind = "mlp"\nhidden = [8]\n'
+    )
+    out = tmp_path / "res"
+    assert main(["run", "--config", str(record), *FAST[2:], "--algo", "pg", "--out", str(out)]) == 0
+    spec = json.loads((out / "config.json").read_text())["policy"]
+    assert spec["hidden"] == [8] and spec["activation"] == "tanh" and spec["normalize"] is True

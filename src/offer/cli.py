@@ -139,7 +139,8 @@ def _configs(task: Task, args: argparse.Namespace, record: dict[str, Any]) -> li
         for algo in algos:
             base = task.defaults.replace(**recorded.get(algo, {}))
             configs.append(base.replace(**changes, algo=algo))
-            resolve_curvature(configs[-1].curvature, task.policy)  # fits the policy?
+            if configs[-1].primary == "newton":  # does Newton's curvature fit the policy?
+                resolve_curvature(configs[-1].curvature, task.policy)
         return configs
     except ConfigError as err:
         raise UsageError(str(err)) from None
@@ -171,21 +172,26 @@ def _policy_value(name: str, value: str) -> Any:
 
 def _with_policy_args(task: Task, args: argparse.Namespace, record: dict[str, Any]) -> Task:
     """The task with the policy asked for: ``--policy`` and the policy fields of ``--set``, over
-    the record's policy (``--config``, ``--resume``)."""
+    the record's policy (``--config``, ``--resume``). A task taken from the record keeps the
+    recorded policy exactly (and must still have it); a task named on the command line takes
+    only a recorded MLP's fields."""
     recorded = record.get("policy")
     fields = {
         k: _policy_value(k, v)
         for k, v in _parse_assignments(args.set, "--set").items()
         if k in POLICY_FIELDS
     }
-    recorded_mlp = bool(recorded) and recorded.get("kind") == "mlp"
+    from_record = args.task is None and recorded is not None
+    recorded_mlp = isinstance(recorded, dict) and recorded.get("kind") == "mlp"
     kind = args.policy or ("mlp" if recorded_mlp else "linear")
     try:
-        if kind == "mlp":
-            return with_mlp(task, **{**(mlp_fields(recorded) if recorded_mlp else {}), **fields})
-        if fields:
-            raise UsageError(f"--set {', '.join(fields)} applies to --policy mlp")
-        return with_policy(task, recorded) if recorded and args.policy is None else task
+        if kind == "linear":
+            if fields:
+                raise UsageError(f"--set {', '.join(fields)} applies to --policy mlp")
+            return with_policy(task, recorded) if from_record and args.policy is None else task
+        if recorded_mlp and from_record and not fields:
+            return with_policy(task, recorded)
+        return with_mlp(task, **{**(mlp_fields(recorded) if recorded_mlp else {}), **fields})
     except TaskError as err:
         raise UsageError(str(err)) from None
 
@@ -232,6 +238,8 @@ def read_record(path: str) -> dict[str, Any]:
         raise UsageError(f"--config {path}: expected the fields of a config.json (configs, ...)")
     if not all(isinstance(c, dict) and "algo" in c for c in record.get("configs", [])):
         raise UsageError(f"--config {path}: every entry of configs needs an algo")
+    if not isinstance(record.get("policy", {}), dict):
+        raise UsageError(f"--config {path}: policy must be a table of the policy's fields")
     return record
 
 

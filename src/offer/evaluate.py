@@ -12,7 +12,7 @@ sqrt(sum_s p(s)^2 var_s / episodes), reported next to the spread over runs.
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -28,11 +28,12 @@ class StrataEstimate(NamedTuple):
     var: jax.Array
 
 
-def evaluate_strata(keys: jax.Array, task: Task, theta: jax.Array, episodes: int) -> StrataEstimate:
+def evaluate_strata(keys: jax.Array, task: Task, theta: Any, episodes: int) -> StrataEstimate:
     """Mean (and per-episode variance of) total penalty per stratum for a batch of R runs.
 
-    ``keys`` is (R,) and ``theta`` (R, ...); all R x n_strata x episodes episodes run as one
-    batch. Each episode's z is drawn from p within its stratum (``stratum_sample``).
+    ``keys`` is (R,) and every leaf of ``theta`` (R, ...); all R x n_strata x episodes
+    episodes run as one batch. Each episode's z is drawn from p within its stratum
+    (``stratum_sample``).
     """
     ev = task.envvars
     runs, n_strata = keys.shape[0], ev.n_strata

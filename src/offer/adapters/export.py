@@ -28,8 +28,8 @@ Gymnasium environment and is refused) in a ``gymnasium.Env``:
   [0, 1]; robot arm: joint limits, the wall at near or far for the flag task and unbounded for
   the continuous one), else -inf/inf (gymnax-adapted tasks too: ``apply`` may change the params
   that gymnax's bounds depend on; the tasks' tile codings clip, so their low/high are not
-  bounds of the state). Actions: ``Discrete(n_actions)`` for a ``LinearSoftmax`` policy; for a
-  ``LinearGaussian`` one a ``Box`` of ``n_actions`` float32: [-1, 1] for the robot arm (it clips
+  bounds of the state). Actions: ``Discrete(n_actions)`` for a softmax policy (linear or MLP); for
+  a Gaussian one a ``Box`` of ``n_actions`` float32: [-1, 1] for the robot arm (it clips
   actions to [-1, 1], so a wider action is the same as the bound), the gymnax action space's
   bounds under the task's base params for gymnax tasks (those under z's params may differ when
   ``apply`` changes them), else unbounded. Box actions are passed to the env unclipped.
@@ -60,7 +60,7 @@ from offer.adapters.gymnax_adapter import GymnaxEnv
 from offer.config import ConfigError
 from offer.envs.mountain_car import MountainCar
 from offer.envs.robot_arm import RobotArm
-from offer.policies import LinearGaussian, LinearSoftmax
+from offer.policies import MLP, LinearGaussian, LinearSoftmax
 from offer.tasks import Task
 from offer.tasks import make as make_task
 
@@ -123,12 +123,12 @@ def _observation_bounds(env: Any, size: int) -> tuple[np.ndarray, np.ndarray]:
 def _action_space(task: Task) -> spaces.Space:
     """Discrete for a softmax policy; a Box (bounded where the env says so) for a Gaussian."""
     policy, env = task.policy, task.env
-    if isinstance(policy, LinearSoftmax):
+    if isinstance(policy, LinearSoftmax) or (isinstance(policy, MLP) and policy.discrete):
         return spaces.Discrete(int(policy.n_actions))
-    if not isinstance(policy, LinearGaussian):
+    if not isinstance(policy, LinearGaussian | MLP):
         raise ConfigError(
-            f"task {task.name!r}: to_gymnasium knows the action space of LinearSoftmax "
-            f"(Discrete) and LinearGaussian (Box) policies, not of {type(policy).__name__}"
+            f"task {task.name!r}: to_gymnasium knows the action space of linear and MLP "
+            f"policies (softmax: Discrete, Gaussian: Box), not of {type(policy).__name__}"
         )
     n = int(policy.n_actions)
     low, high = np.full(n, -np.inf), np.full(n, np.inf)

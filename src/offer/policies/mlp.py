@@ -19,6 +19,7 @@ The same pass gives the score, x^T (c delta) (``score_and_fisher``).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -100,6 +101,8 @@ class MLP(Policy):
             raise ValueError(f"obs_dim and actions.n must be >= 1, got {self.obs_dim}, {self}")
         if any(int(w) < 1 for w in self.hidden):
             raise ValueError(f"hidden widths must be >= 1, got {self.hidden}")
+        if isinstance(self.actions, Gaussian) and not math.isfinite(self.actions.log_std):
+            raise ValueError(f"log_std must be a finite number, got {self.actions.log_std}")
         if self.activation not in ACTIVATIONS:
             raise ValueError(
                 f"unknown activation {self.activation!r}; choose from {', '.join(ACTIVATIONS)}"
