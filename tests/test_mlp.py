@@ -377,3 +377,12 @@ def test_newton_with_fisher_curvature_ascends_for_a_network(unaliased):
         for a, b in zip(jax.tree.leaves(step), jax.tree.leaves(g), strict=True)
     )
     assert ascent > 0
+
+
+def test_a_user_policy_without_log_prob_is_refused_when_the_task_is_built(unaliased):
+    class NoLogProb(LinearSoftmax):
+        def log_prob(self, theta, idx, val, a):
+            raise NotImplementedError
+
+    with pytest.raises(offer.TaskError, match=r"policy.log_prob\(theta, idx, val, action\)"):
+        dataclasses.replace(unaliased, policy=NoLogProb(unaliased.policy.dim, 3))

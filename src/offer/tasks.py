@@ -131,6 +131,16 @@ def validate(task: Task) -> None:
     if not (isinstance(acted, tuple) and len(acted) == 2):
         raise TaskError(f"{where}: policy.act must return (action, dist), got {acted}")
     action = acted[0]
+    logp = attempt(
+        f"policy.log_prob(theta, idx, val, action) with action {_shape(action)}",
+        policy.log_prob,
+        theta,
+        idx,
+        val,
+        action,
+    )
+    if getattr(logp, "shape", None) != ():
+        raise TaskError(f"{where}: policy.log_prob must return a scalar, got {_shape(logp)}")
     out = attempt(
         f"env.step(key, state, action) with action {_shape(action)}", env.step, key, state, action
     )
