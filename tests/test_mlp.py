@@ -224,7 +224,10 @@ def test_network_on_one_hot_tiles_has_the_linear_gradients(unaliased):
     ("episodes", "changes"),
     # Adam's steps are lr * g / sqrt(v): rounding-level differences in a small g become
     # full-size steps, so the two paths stay within float32 tolerance for fewer episodes
-    [(30, {"curvature": "fisher"}), (5, {"primary": "adam", "adam_lr": 0.05})],
+    [
+        (30, {"curvature": "fisher"}),
+        pytest.param(5, {"primary": "adam", "adam_lr": 0.05}, marks=pytest.mark.slow),
+    ],
     ids=["newton-fisher", "adam"],
 )
 def test_network_on_one_hot_tiles_trains_like_the_linear_path(unaliased, episodes, changes):

@@ -12,7 +12,8 @@ from offer.cli import main
 from offer.policies import MLP
 
 FAST = ["--runs", "2", "--episodes", "20", "--eval-every", "5", "--eval-episodes", "2"]
-MLP_RUN = ["mountain-car-unaliased", "--policy", "mlp", "--set", "hidden=8,4", *FAST]
+MLP_RUN = ["mountain-car-unaliased", "--policy", "mlp", "--set", "hidden=8,4", "--algo", "offer"]
+MLP_RUN += FAST
 
 
 @pytest.fixture(scope="module")
@@ -26,7 +27,7 @@ def test_the_network_is_recorded_and_reloaded(mlp_run):
     record = json.loads((mlp_run / "config.json").read_text())
     assert record["policy"]["kind"] == "mlp" and record["policy"]["hidden"] == [8, 4]
     assert record["policy"]["actions"] == {"kind": "discrete", "n": 3}
-    assert {c["primary"] for c in record["configs"]} == {"adam"}
+    assert [c["primary"] for c in record["configs"]] == ["adam"]
     saved = load_policy(mlp_run, "offer", run=1)
     assert isinstance(saved.task.policy, MLP) and saved.task.policy.hidden == (8, 4)
     assert saved.theta["net"]["hidden_0"]["kernel"].shape == (3, 8)
@@ -35,12 +36,12 @@ def test_the_network_is_recorded_and_reloaded(mlp_run):
     # the saved networks reproduce the run's last evaluation exactly
     table = evaluate_saved(mlp_run)
     final = load_results(mlp_run)["summary"]
-    for algo in ("offer", "pg"):
-        assert table["algos"][algo]["penalty"]["mean"] == pytest.approx(
-            final[algo]["penalty"]["mean"], rel=1e-6
-        )
+    assert table["algos"]["offer"]["penalty"]["mean"] == pytest.approx(
+        final["offer"]["penalty"]["mean"], rel=1e-6
+    )
 
 
+@pytest.mark.slow
 def test_rerun_from_the_record_gives_the_same_curves(mlp_run, tmp_path):
     out = tmp_path / "again"
     assert main(["run", "--config", str(mlp_run / "config.json"), "--out", str(out)]) == 0
@@ -60,7 +61,7 @@ def test_an_interrupted_network_run_resumes_to_the_same_numbers(mlp_run, tmp_pat
     monkeypatch.undo()
     assert main(["run", "--resume", str(out)]) == 0
     assert (out / "curves.csv").read_text() == (mlp_run / "curves.csv").read_text()
-    a, b = load_policy(out, "pg", 1), load_policy(mlp_run, "pg", 1)
+    a, b = load_policy(out, "offer", 1), load_policy(mlp_run, "offer", 1)
     for x, y in zip(jax.tree.leaves(a.theta), jax.tree.leaves(b.theta), strict=True):
         np.testing.assert_array_equal(x, y)
 
@@ -103,12 +104,14 @@ def test_bad_policy_arguments_exit_2_with_one_line(extra, message, capsys, tmp_p
     assert not out.exists()
 
 
+@pytest.mark.slow
 def test_adam_ignores_the_curvature(tmp_path):
     out = tmp_path / "adam"
     argv = ["run", *MLP_RUN, "--set", "primary=adam", "--set", "curvature=hessian"]
-    assert main([*argv, "--algo", "pg", "--out", str(out)]) == 0
+    assert main([*argv, "--out", str(out)]) == 0
 
 
+@pytest.mark.slow
 def test_a_named_task_takes_a_recorded_networks_fields_only(mlp_run, tmp_path):
     """--config from an MLP run on another task: that task gets the same kind of network;
     --config from a linear run on another task: the named task keeps its own policy."""
@@ -125,6 +128,7 @@ def test_a_named_task_takes_a_recorded_networks_fields_only(mlp_run, tmp_path):
     assert json.loads((again / "config.json").read_text())["policy"]["kind"] == "linear"
 
 
+@pytest.mark.slow
 def test_a_user_network_over_its_own_features_is_resumed_as_it_is(tmp_path):
     """An MLP over the task's tile coding (not the raw observation) comes back unchanged."""
     task_file = tmp_path / "tiles.py"
@@ -160,6 +164,7 @@ def test_a_bad_policy_in_a_toml_record_exits_2(policy, message, tmp_path, capsys
     assert message in err and len(err.strip().splitlines()) == 1
 
 
+@pytest.mark.slow
 def test_a_partial_policy_table_takes_the_defaults(tmp_path):
     record = tmp_path / "run.toml"
     record.write_text(

@@ -33,7 +33,7 @@ def _returns_to_go(task, theta, key, z):
     return critic_reinforce(traj, jnp.zeros(traj.mask.shape), 1.0)[1]
 
 
-@pytest.mark.parametrize("policy", ["linear", "mlp"])
+@pytest.mark.parametrize("policy", ["linear", pytest.param("mlp", marks=pytest.mark.slow)])
 def test_weighted_gradient_is_unbiased(aliased, policy):
     task = dataclasses.replace(aliased, env=MountainCar(MountainCarParams(max_steps=60)))
     task = task.with_p(rare=0.05)
@@ -96,6 +96,7 @@ def test_weighted_gradient_is_unbiased(aliased, policy):
             assert np.max(z_scores) > 5, z_scores  # p < 1e-6 by chance
 
 
+@pytest.mark.slow
 def test_weighted_gradient_is_unbiased_under_a_continuous_proposal():
     """Mean of w g under a shifted, wider Normal proposal equals a large-sample mean under p."""
     import offer

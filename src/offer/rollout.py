@@ -1,7 +1,7 @@
 """Sampling one trajectory with pi_theta and fixed environment variables z (Alg. 3 line 2).
 
 Speed (see ``offer bench``): all the episode's randomness is drawn up front (the reset key and
-the policy's noise for every step, see ``policies.py``), and the episode is stepped in blocks
+the policy's noise for every step, see ``policies/base.py``), and the episode is stepped in blocks
 of ``BLOCK`` steps inside a while loop that stops once every episode of the batch
 (``rollout_batch``) has ended, instead of always padding to the cap.
 """
