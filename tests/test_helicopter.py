@@ -1,0 +1,117 @@
+"""The helicopter simulator against the 21 golden trajectories of the public reference.
+
+tests/data/helicopter-golden.json (copied from the competition's Python simulator, noise off):
+open-loop, saturating, near-hover and closed-loop cases of 1 to 200 steps, both wind models.
+Every observation, state, quaternion, error, terminal flag and termination step must match in
+float64, states to 1e-9 absolute (a vectorised float64 implementation was measured to stay
+within about 1e-11 of the reference over 200 closed-loop steps).
+"""
+
+import json
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from offer.envs.helicopter import (
+    TERMINAL_PENALTY,
+    Helicopter,
+    HelicopterParams,
+    substep_times,
+)
+
+GOLDEN = json.loads((Path(__file__).parent / "data" / "helicopter-golden.json").read_text())
+CASES = GOLDEN["cases"]
+ATOL = 1e-9
+
+
+def _env(case):
+    params = HelicopterParams(case["max_steps"], case["version"], noise_std=(0.0,) * 6)
+    return Helicopter(params)
+
+
+def _observation(env, state):
+    return np.asarray(env.observation(state))
+
+
+@pytest.mark.parametrize("number", range(len(CASES)))
+def test_golden_trajectory(number):
+    case = CASES[number]
+    with jax.enable_x64(True):
+        env = _env(case)
+        z = jnp.asarray(case["wind_params"], jnp.float64)
+        state = env.reset(jax.random.PRNGKey(0), z)
+        assert state.velocity.dtype == jnp.float64
+        np.testing.assert_array_equal(_observation(env, state), case["initial"]["obs"])
+        integrate = jax.jit(env.integrate)
+        ended_at = None
+        for record in case["steps"]:
+            key = jax.random.PRNGKey(record["t"])
+            state, cost, ended, traces = integrate(key, state, jnp.asarray(record["action"]))
+            assert int(state.time) == record["t"]
+            where = f"case {number}, t = {record['t']}"
+            full = np.concatenate([state.velocity, state.position, state.rates])
+            np.testing.assert_allclose(full, record["state"], rtol=0, atol=ATOL, err_msg=where)
+            np.testing.assert_allclose(state.quat, record["quat_xyzw"], rtol=0, atol=ATOL)
+            np.testing.assert_allclose(_observation(env, state), record["obs"], rtol=0, atol=ATOL)
+            np.testing.assert_allclose(float(cost), record["error"], rtol=1e-12, atol=1e-12)
+            assert bool(ended) == record["terminal"], where
+            if "substep_trace" in record:
+                for k, trace in enumerate(record["substep_trace"]):
+                    traced_state, traced_quat = traces[0][k], traces[1][k]
+                    want = trace["state_after_position_update"]
+                    np.testing.assert_allclose(traced_state, want, rtol=0, atol=ATOL)
+                    np.testing.assert_allclose(traced_quat, trace["quat_xyzw"], rtol=0, atol=ATOL)
+            if "wind_substeps" in record:
+                times = substep_times(case["max_steps"])[record["t"] - 1].tolist()
+                assert times == [w["time"] for w in record["wind_substeps"]], where
+            if record["terminal"]:
+                ended_at = record["t"]
+                break
+        termination = case["termination"]
+        if termination["kind"] == "not_terminated_within_recorded_steps":
+            assert ended_at is None
+        else:
+            assert ended_at == termination["step"]
+
+
+def test_a_finished_episode_costs_nothing_more_and_is_frozen():
+    env = Helicopter(HelicopterParams(max_steps=3, noise_std=(0.0,) * 6))
+    state = env.reset(jax.random.PRNGKey(0), jnp.zeros(2))
+    hover = jnp.asarray([0.0, 0.0, 0.0, 0.2327])
+    costs = []
+    for t in range(5):
+        state, cost, done = env.step(jax.random.PRNGKey(t), state, hover)
+        costs.append(float(cost))
+    assert costs[2] == 0.0 and costs[3:] == [0.0, 0.0]  # the last step's quirk: exactly 0
+    assert bool(done) and int(state.time) == 3
+    assert TERMINAL_PENALTY == pytest.approx(1748.807998550397, rel=1e-15)
+
+
+def test_the_noise_is_the_stated_ar1_process():
+    """With noise on, each channel's stationary std is (2/3) sigma (0.4 sigma / sqrt(1 - 0.64))."""
+    env = Helicopter(HelicopterParams(max_steps=6000))
+    state = env.reset(jax.random.PRNGKey(0), jnp.zeros(2))
+
+    def body(noise, key):
+        eps = jax.random.normal(key, (6,))
+        new = 0.8 * noise + 0.4 * jnp.asarray(env.params.noise_std) * eps
+        return new, new
+
+    _, samples = jax.lax.scan(body, state.noise, jax.random.split(jax.random.PRNGKey(1), 20000))
+    # the simulator's own update, one step, against the formula with the same key
+    new, _, _, _ = env.integrate(jax.random.PRNGKey(5), state, jnp.zeros(4))
+    eps = jax.random.normal(jax.random.PRNGKey(5), (6,))
+    np.testing.assert_allclose(new.noise, 0.4 * np.asarray(env.params.noise_std) * eps, rtol=1e-6)
+    std = np.asarray(samples[1000:]).std(0)
+    np.testing.assert_allclose(std, np.asarray(env.params.noise_std) * 2 / 3, rtol=0.05)
+
+
+def test_the_2009_truncation_moves_2422_of_60000_substeps_early():
+    tau = substep_times(6000)
+    exact = (np.arange(6000)[:, None] * 10 + np.arange(10)[None, :]) / 100.0
+    early = np.argwhere(np.abs(tau - exact) > 1e-9)
+    assert len(early) == 2422 and tuple(early[0]) == (5, 8)
+    assert tau[5, 8] == 0.57
