@@ -7,6 +7,7 @@ float64, states to 1e-9 absolute (a vectorised float64 implementation was measur
 within about 1e-11 of the reference over 200 closed-loop steps).
 """
 
+import functools
 import json
 from pathlib import Path
 
@@ -27,9 +28,11 @@ CASES = GOLDEN["cases"]
 ATOL = 1e-9
 
 
-def _env(case):
-    params = HelicopterParams(case["max_steps"], case["version"], noise_std=(0.0,) * 6)
-    return Helicopter(params)
+@functools.cache
+def _compiled(max_steps, version):
+    """The environment without noise and its jitted control step (one compile per variant)."""
+    env = Helicopter(HelicopterParams(max_steps, version, noise_std=(0.0,) * 6))
+    return env, jax.jit(env.integrate)
 
 
 def _observation(env, state):
@@ -40,12 +43,11 @@ def _observation(env, state):
 def test_golden_trajectory(number):
     case = CASES[number]
     with jax.enable_x64(True):
-        env = _env(case)
+        env, integrate = _compiled(case["max_steps"], case["version"])
         z = jnp.asarray(case["wind_params"], jnp.float64)
         state = env.reset(jax.random.PRNGKey(0), z)
         assert state.velocity.dtype == jnp.float64
         np.testing.assert_array_equal(_observation(env, state), case["initial"]["obs"])
-        integrate = jax.jit(env.integrate)
         ended_at = None
         for record in case["steps"]:
             key = jax.random.PRNGKey(record["t"])
