@@ -117,3 +117,37 @@ def test_the_2009_truncation_moves_2422_of_60000_substeps_early():
     early = np.argwhere(np.abs(tau - exact) > 1e-9)
     assert len(early) == 2422 and tuple(early[0]) == (5, 8)
     assert tau[5, 8] == 0.57
+
+
+def baseline_controller(o):
+    """The RL-Competition's weak baseline linear controller (its published gains)."""
+    return jnp.stack(
+        [
+            -0.0196 * o[4] - 0.0367 * o[1] - 0.7475 * o[9] + 0.02,
+            -0.0185 * o[3] - 0.0322 * o[0] + 0.7904 * o[10],
+            -0.1969 * o[11],
+            0.0513 * o[5] + 0.1348 * o[2] + 0.23,
+        ]
+    )
+
+
+def _summed_error(env, z):
+    def body(state, key):
+        state, cost, _ = env.step(key, state, baseline_controller(env.observation(state)))
+        return state, cost
+
+    start = env.reset(jax.random.PRNGKey(0), z)
+    keys = jax.random.split(jax.random.PRNGKey(1), env.max_steps)
+    final, costs = jax.jit(lambda s: jax.lax.scan(body, s, keys))(start)
+    return float(jnp.sum(costs)), int(final.time)
+
+
+def test_a_full_closed_loop_episode_in_float64_and_float32():
+    """The baseline controller, no wind, noise off, 6000 steps: summed error 27.2 (the
+    reference's figure); float32 stays within 0.5% of float64 over the whole episode."""
+    env = Helicopter(HelicopterParams(noise_std=(0.0,) * 6))
+    with jax.enable_x64(True):
+        exact, steps = _summed_error(env, jnp.zeros(2))
+    single, _ = _summed_error(env, jnp.zeros(2))
+    assert steps == 6000 and abs(exact - 27.2) < 0.05
+    assert abs(single - exact) / exact < 5e-3, (single, exact)
