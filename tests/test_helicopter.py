@@ -20,6 +20,7 @@ from offer.envs.helicopter import (
     TERMINAL_PENALTY,
     Helicopter,
     HelicopterParams,
+    baseline_controller,
     substep_times,
 )
 
@@ -117,18 +118,6 @@ def test_the_2009_truncation_moves_2422_of_60000_substeps_early():
     early = np.argwhere(np.abs(tau - exact) > 1e-9)
     assert len(early) == 2422 and tuple(early[0]) == (5, 8)
     assert tau[5, 8] == 0.57
-
-
-def baseline_controller(o):
-    """The RL-Competition's weak baseline linear controller (its published gains)."""
-    return jnp.stack(
-        [
-            -0.0196 * o[4] - 0.0367 * o[1] - 0.7475 * o[9] + 0.02,
-            -0.0185 * o[3] - 0.0322 * o[0] + 0.7904 * o[10],
-            -0.1969 * o[11],
-            0.0513 * o[5] + 0.1348 * o[2] + 0.23,
-        ]
-    )
 
 
 def _summed_error(env, z):

@@ -10,6 +10,14 @@ An environment is any object with ``max_steps: int`` and three pure functions:
 Penalties are costs (lower is better), as in the paper's experiments.
 """
 
+from offer.envs.helicopter import Helicopter, HelicopterParams, HelicopterState
 from offer.envs.mountain_car import MountainCar, MountainCarParams, MountainCarState
 
-__all__ = ["MountainCar", "MountainCarParams", "MountainCarState"]
+__all__ = [
+    "Helicopter",
+    "HelicopterParams",
+    "HelicopterState",
+    "MountainCar",
+    "MountainCarParams",
+    "MountainCarState",
+]

@@ -266,3 +266,16 @@ class Helicopter:
                 q[:3],
             ]
         )
+
+
+def baseline_controller(obs: jax.Array) -> jax.Array:
+    """The RL-Competition's weak baseline: a fixed linear controller on the 12 observations."""
+    o = obs
+    return jnp.stack(
+        [
+            -0.0196 * o[4] - 0.0367 * o[1] - 0.7475 * o[9] + 0.02,
+            -0.0185 * o[3] - 0.0322 * o[0] + 0.7904 * o[10],
+            -0.1969 * o[11],
+            0.0513 * o[5] + 0.1348 * o[2] + 0.23,
+        ]
+    )
