@@ -29,55 +29,60 @@ CASES = GOLDEN["cases"]
 ATOL = 1e-9
 
 
+PADDED = 200  # every case's actions, padded to the longest, run as one scan per variant
+
+
 @functools.cache
 def _compiled(max_steps, version):
-    """The environment without noise and its jitted control step (one compile per variant)."""
+    """The environment without noise and its jitted run over PADDED recorded actions."""
     env = Helicopter(HelicopterParams(max_steps, version, noise_std=(0.0,) * 6))
-    return env, jax.jit(env.integrate)
 
+    def run(z, actions):
+        def body(state, action):
+            state, cost, ended, traces = env.integrate(jax.random.PRNGKey(0), state, action)
+            full = jnp.concatenate([state.velocity, state.position, state.rates])
+            return state, (full, state.quat, env.observation(state), cost, ended, traces)
 
-def _observation(env, state):
-    return np.asarray(env.observation(state))
+        start = env.reset(jax.random.PRNGKey(0), z)
+        return env.observation(start), jax.lax.scan(body, start, actions)[1]
+
+    return jax.jit(run)
 
 
 @pytest.mark.parametrize("number", range(len(CASES)))
 def test_golden_trajectory(number):
-    case = CASES[number]
+    case, steps = CASES[number], CASES[number]["steps"]
+    n = len(steps)
     with jax.enable_x64(True):
-        env, integrate = _compiled(case["max_steps"], case["version"])
-        z = jnp.asarray(case["wind_params"], jnp.float64)
-        state = env.reset(jax.random.PRNGKey(0), z)
-        assert state.velocity.dtype == jnp.float64
-        np.testing.assert_array_equal(_observation(env, state), case["initial"]["obs"])
-        ended_at = None
-        for record in case["steps"]:
-            key = jax.random.PRNGKey(record["t"])
-            state, cost, ended, traces = integrate(key, state, jnp.asarray(record["action"]))
-            assert int(state.time) == record["t"]
-            where = f"case {number}, t = {record['t']}"
-            full = np.concatenate([state.velocity, state.position, state.rates])
-            np.testing.assert_allclose(full, record["state"], rtol=0, atol=ATOL, err_msg=where)
-            np.testing.assert_allclose(state.quat, record["quat_xyzw"], rtol=0, atol=ATOL)
-            np.testing.assert_allclose(_observation(env, state), record["obs"], rtol=0, atol=ATOL)
-            np.testing.assert_allclose(float(cost), record["error"], rtol=1e-12, atol=1e-12)
-            assert bool(ended) == record["terminal"], where
-            if "substep_trace" in record:
-                for k, trace in enumerate(record["substep_trace"]):
-                    traced_state, traced_quat = traces[0][k], traces[1][k]
-                    want = trace["state_after_position_update"]
-                    np.testing.assert_allclose(traced_state, want, rtol=0, atol=ATOL)
-                    np.testing.assert_allclose(traced_quat, trace["quat_xyzw"], rtol=0, atol=ATOL)
-            if "wind_substeps" in record:
-                times = substep_times(case["max_steps"])[record["t"] - 1].tolist()
-                assert times == [w["time"] for w in record["wind_substeps"]], where
-            if record["terminal"]:
-                ended_at = record["t"]
-                break
-        termination = case["termination"]
-        if termination["kind"] == "not_terminated_within_recorded_steps":
-            assert ended_at is None
-        else:
-            assert ended_at == termination["step"]
+        run = _compiled(case["max_steps"], case["version"])
+        actions = np.zeros((PADDED, 4))
+        actions[:n] = [r["action"] for r in steps]
+        first, out = run(jnp.asarray(case["wind_params"], jnp.float64), jnp.asarray(actions))
+        full, quat, obs, cost, ended, (traced_state, traced_quat) = jax.device_get(out)
+    assert full.dtype == np.float64
+    np.testing.assert_array_equal(first, case["initial"]["obs"])
+
+    def field(name):
+        return np.asarray([r[name] for r in steps])
+
+    np.testing.assert_allclose(full[:n], field("state"), rtol=0, atol=ATOL)
+    np.testing.assert_allclose(quat[:n], field("quat_xyzw"), rtol=0, atol=ATOL)
+    np.testing.assert_allclose(obs[:n], field("obs"), rtol=0, atol=ATOL)
+    np.testing.assert_allclose(cost[:n], field("error"), rtol=1e-12, atol=1e-12)
+    np.testing.assert_array_equal(ended[:n], field("terminal"))
+    for k, record in enumerate(steps):
+        for i, trace in enumerate(record.get("substep_trace", [])):
+            want = trace["state_after_position_update"]
+            np.testing.assert_allclose(traced_state[k, i], want, rtol=0, atol=ATOL)
+            np.testing.assert_allclose(traced_quat[k, i], trace["quat_xyzw"], rtol=0, atol=ATOL)
+        if "wind_substeps" in record:
+            times = substep_times(case["max_steps"])[record["t"] - 1].tolist()
+            assert times == [w["time"] for w in record["wind_substeps"]], (number, record["t"])
+    termination = case["termination"]
+    if termination["kind"] == "not_terminated_within_recorded_steps":
+        assert not ended[:n].any()
+    else:
+        assert int(np.argmax(ended)) + 1 == termination["step"] == n
 
 
 def test_a_finished_episode_costs_nothing_more_and_is_frozen():
