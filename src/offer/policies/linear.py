@@ -30,6 +30,7 @@ class LinearPolicy(Policy):
     """What the linear policies share: theta = 0 at first, sums of per-step rows scattered."""
 
     exact_hessian: ClassVar[bool] = True
+    actions: ClassVar[str]  # "softmax" or "gaussian", for ``describe``
 
     def init(self, key: jax.Array | None = None) -> jax.Array:
         """theta = 0 (the uniform softmax, mean action 0); the key is not needed."""
@@ -59,11 +60,20 @@ class LinearPolicy(Policy):
         rows = jax.vmap(self.hess_diag_rows)(traj.dist, traj.val)
         return scatter(self.dim, traj.idx, rows * coef[:, None, None])
 
+    def describe(self) -> dict[str, Any]:
+        """Kind and sizes (and a Gaussian's sigma), for config.json."""
+        fields = {"kind": "linear", "actions": self.actions}
+        fields.update(dim=self.dim, n_actions=self.n_actions)
+        if hasattr(self, "sigma"):
+            fields["sigma"] = self.sigma
+        return fields
+
 
 @dataclass(frozen=True)
 class LinearSoftmax(LinearPolicy):
     """pi(a|s) = softmax_a(phi(s)^T theta) over ``n_actions`` discrete actions."""
 
+    actions: ClassVar[str] = "softmax"
     dim: int
     n_actions: int
 
@@ -92,20 +102,12 @@ class LinearSoftmax(LinearPolicy):
         """Rows of diag(hess_theta log pi(a|s)): -val_k^2 pi_b (1 - pi_b), the same for all a."""
         return -(val**2)[:, None] * (pi * (1.0 - pi))
 
-    def describe(self) -> dict[str, Any]:
-        """Kind and sizes, for config.json."""
-        return {
-            "kind": "linear",
-            "actions": "softmax",
-            "dim": self.dim,
-            "n_actions": self.n_actions,
-        }
-
 
 @dataclass(frozen=True)
 class LinearGaussian(LinearPolicy):
     """pi(a|s) = N(a; theta^T phi(s), sigma^2 I) over ``n_actions`` continuous action dimensions."""
 
+    actions: ClassVar[str] = "gaussian"
     dim: int
     n_actions: int
     sigma: float
@@ -135,13 +137,3 @@ class LinearGaussian(LinearPolicy):
     def hess_diag_rows(self, mu: jax.Array, val: jax.Array) -> jax.Array:
         """Rows of diag(hess_theta log pi(a|s)): -val_k^2 / sigma^2, for every action dim."""
         return jnp.broadcast_to(-(val**2)[:, None] / self.sigma**2, (val.shape[0], mu.shape[0]))
-
-    def describe(self) -> dict[str, Any]:
-        """Kind, sizes and sigma, for config.json."""
-        return {
-            "kind": "linear",
-            "actions": "gaussian",
-            "dim": self.dim,
-            "n_actions": self.n_actions,
-            "sigma": self.sigma,
-        }
