@@ -12,9 +12,10 @@ import numpy as np
 
 from offer.config import Config, ConfigError
 from offer.envs import MountainCar
+from offer.envs.helicopter import BASELINE_GAINS, Gust, Helicopter, HelicopterParams
 from offer.envs.robot_arm import RobotArm, RobotArmParams
 from offer.envvars import Bernoulli, Normal, Product
-from offer.features import ModulatedTileCoding, Raw, TileCoding
+from offer.features import Linear, ModulatedTileCoding, Raw, TileCoding
 from offer.policies import MLP, Discrete, Gaussian, LinearGaussian, LinearSoftmax, Policy
 
 
@@ -319,12 +320,44 @@ def _robot_arm_continuous() -> Task:
     )
 
 
+HOVER_STEPS = 600  # 60 s of flight: the competition's 6000 would cost 10x the compute per run
+HOVER_WIND_STD = 0.2  # 2008 wind parameters ~ N(0, 0.2^2) per axis: 1 m/s std, 5 m/s at 5 std
+HOVER_SIGMA = 0.02  # the policy's exploration noise on each of the four controls in [-1, 1]
+GUST = Gust(speed=15.0, duration=4.0, earliest=5.0, latest=45.0)
+
+
+def _helicopter(gust: bool) -> Task:
+    """Beyond the paper: hovering in a random static wind, with (``gust``) a rare 1-cos gust."""
+    features = Linear(center=(0.0,) * 12, scale=(1.0,) * 12)
+    envvars = {"wind": Normal(0.0, HOVER_WIND_STD, shape=(2,), cells=1)}
+    if gust:
+        envvars["gust"] = Bernoulli(0.01, labels=("calm", "gust"))
+    what = (
+        f"; with probability 0.01 a {GUST.speed:g} m/s 1-cos gust of {GUST.duration:g} s from"
+        f" a random direction at a random moment in [{GUST.earliest:g}, {GUST.latest:g}] s"
+        if gust
+        else ""
+    )
+    return Task(
+        name="helicopter-gust" if gust else "helicopter-hover",
+        env=Helicopter(HelicopterParams(max_steps=HOVER_STEPS), GUST if gust else None),
+        envvars=Product(**envvars),
+        features=features,
+        policy=LinearGaussian(features.dim, 4, sigma=HOVER_SIGMA, initial=BASELINE_GAINS),
+        description=f"beyond the paper: XCell Tempest hovering for {HOVER_STEPS // 10} s in a"
+        f" static wind ~ N(0, {5 * HOVER_WIND_STD:g} m/s) per axis{what}; linear Gaussian"
+        " policy on the 12 observations and a bias, from the competition's baseline controller",
+    )
+
+
 _REGISTRY = {
     "mountain-car-unaliased": lambda: _mountain_car(aliased=False),
     "mountain-car-aliased": lambda: _mountain_car(aliased=True),
     "mountain-car-4feature": _mountain_car_4feature,
     "robot-arm": _robot_arm,
     "robot-arm-continuous": _robot_arm_continuous,
+    "helicopter-hover": lambda: _helicopter(gust=False),
+    "helicopter-gust": lambda: _helicopter(gust=True),
 }
 
 

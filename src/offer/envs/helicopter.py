@@ -115,6 +115,23 @@ class HelicopterParams:
             raise ValueError(f"max_steps must be >= 1, got {self.max_steps}")
 
 
+@dataclass(frozen=True)
+class Gust:
+    """A discrete "1 - cosine" gust (the certification standards' shape, e.g. CS-25.341): the
+    horizontal wind gains speed (1 - cos(2 pi s / duration)) / 2 in a direction drawn uniformly
+    on the circle, over the ``duration`` seconds from an onset drawn uniformly in [earliest,
+    latest] seconds. z[n_wind] (a flag) says whether the episode has it."""
+
+    speed: float = 10.0
+    duration: float = 4.0
+    earliest: float = 5.0
+    latest: float = 45.0
+
+    def __post_init__(self) -> None:
+        if not (self.duration > 0 and 0 <= self.earliest <= self.latest):
+            raise ValueError(f"a gust needs duration > 0 and 0 <= earliest <= latest, got {self}")
+
+
 class HelicopterState(NamedTuple):
     """World velocity and position, body rates, orientation, noise, wind, step count."""
 
@@ -124,6 +141,7 @@ class HelicopterState(NamedTuple):
     quat: jax.Array  # (qx, qy, qz, qw)
     noise: jax.Array  # the six AR(1) acceleration noises
     waves: jax.Array  # (2, 4): A, Omega, Phi, C of the north-south and east-west wind
+    gust: jax.Array  # (3,): the gust's peak (x, y) wind and onset (s); zero peak for none
     time: jax.Array  # control steps completed
     done: jax.Array
 
@@ -133,6 +151,15 @@ def wind_at(waves: jax.Array, tau: jax.Array) -> jax.Array:
     amp, omega, phase, center = waves[:, 0], waves[:, 1], waves[:, 2], waves[:, 3]
     horizontal = amp * jnp.sin(omega * tau + phase) + center
     return jnp.concatenate([horizontal, jnp.zeros((1,), horizontal.dtype)])
+
+
+def gust_at(gust: jax.Array, duration: float, tau: jax.Array) -> jax.Array:
+    """The gust's world-frame wind (x, y, 0) at time tau: peak (1 - cos(2 pi s / D)) / 2."""
+    s = tau - gust[2]
+    shape = jnp.where(
+        (s > 0) & (s < duration), 0.5 * (1.0 - jnp.cos(2 * math.pi * s / duration)), 0
+    )
+    return jnp.concatenate([shape * gust[:2], jnp.zeros((1,), gust.dtype)])
 
 
 def substep_times(max_steps: int) -> np.ndarray:
@@ -145,7 +172,7 @@ def substep_times(max_steps: int) -> np.ndarray:
 
 
 def substep(
-    state: HelicopterState, tau: jax.Array, action: jax.Array
+    state: HelicopterState, tau: jax.Array, action: jax.Array, gust_duration: float | None = None
 ) -> tuple[HelicopterState, tuple[jax.Array, jax.Array]]:
     """One 0.01 s Euler substep in the reference's order; also returns the state just after
     the position update (9 numbers) and the quaternion then (the golden substep traces)."""
@@ -153,6 +180,8 @@ def substep(
     pos = state.position + DT * vel
     traced = (jnp.concatenate([vel, pos, rates]), quat)
     wind = wind_at(state.waves, tau)
+    if gust_duration is not None:
+        wind = wind + gust_at(state.gust, gust_duration, tau)
     v_b, w_b = inverse_rotate(vel, quat), inverse_rotate(wind, quat)
     a_body = jnp.stack(
         [
@@ -193,9 +222,11 @@ def out_of_bounds(state: HelicopterState) -> jax.Array:
 
 @dataclass(frozen=True)
 class Helicopter:
-    """The hovering task: z's first 2 (2008) or 8 (2009) entries are the wind parameters."""
+    """The hovering task: z's first 2 (2008) or 8 (2009) entries are the wind parameters, and
+    with a ``gust`` the next one is its flag."""
 
     params: HelicopterParams = HelicopterParams()
+    gust: Gust | None = None
 
     @property
     def max_steps(self) -> int:
@@ -208,12 +239,19 @@ class Helicopter:
         return 2 if self.params.version == "ghh08" else 8
 
     def reset(self, key: jax.Array, z: jax.Array) -> HelicopterState:
-        """At rest at the origin, level, no noise yet, with z's wind."""
-        del key
+        """At rest at the origin, level, no noise yet, with z's wind (and gust, drawn here)."""
         dtype = jnp.zeros(()).dtype  # JAX's default float: float64 under x64
         wind = jnp.asarray(z[: self.n_wind], dtype)
         waves = waves_2008(wind) if self.params.version == "ghh08" else waves_2009(wind)
         zeros = jnp.zeros((3,), dtype)
+        gust = zeros
+        if self.gust is not None:
+            g = self.gust
+            angle_key, onset_key = jax.random.split(key)
+            angle = jax.random.uniform(angle_key, (), dtype, 0.0, 2 * math.pi)
+            onset = jax.random.uniform(onset_key, (), dtype, g.earliest, g.latest)
+            peak = jnp.where(z[self.n_wind] > 0.5, g.speed, 0.0).astype(dtype)
+            gust = jnp.stack([peak * jnp.cos(angle), peak * jnp.sin(angle), onset])
         return HelicopterState(
             zeros,
             zeros,
@@ -221,6 +259,7 @@ class Helicopter:
             jnp.asarray([0.0, 0.0, 0.0, 1.0], dtype),
             jnp.zeros((6,), dtype),
             waves,
+            gust,
             jnp.zeros((), jnp.int32),
             jnp.array(False),
         )
@@ -237,7 +276,9 @@ class Helicopter:
         action = jnp.clip(jnp.asarray(action, dtype), -1.0, 1.0)
         times = jnp.asarray(substep_times(self.params.max_steps), dtype)
         new, traces = jax.lax.scan(
-            lambda s, tau: substep(s, tau, action),
+            lambda s, tau: substep(
+                s, tau, action, None if self.gust is None else self.gust.duration
+            ),
             state._replace(noise=noise),
             times[jnp.minimum(state.time, self.params.max_steps - 1)],
         )
@@ -279,3 +320,15 @@ def baseline_controller(obs: jax.Array) -> jax.Array:
             0.0513 * o[5] + 0.1348 * o[2] + 0.23,
         ]
     )
+
+
+def _gains() -> tuple[tuple[float, ...], ...]:
+    g = np.zeros((13, 4))
+    g[4, 0], g[1, 0], g[9, 0], g[12, 0] = -0.0196, -0.0367, -0.7475, 0.02
+    g[3, 1], g[0, 1], g[10, 1] = -0.0185, -0.0322, 0.7904
+    g[11, 2] = -0.1969
+    g[5, 3], g[2, 3], g[12, 3] = 0.0513, 0.1348, 0.23
+    return tuple(map(tuple, g.tolist()))
+
+
+BASELINE_GAINS = _gains()  # baseline_controller as (obs, 1) @ gains: 13 rows, 4 actions

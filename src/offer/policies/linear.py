@@ -14,6 +14,7 @@ from typing import Any, ClassVar
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from offer.policies.base import Policy, categorical_from_uniform
 
@@ -66,6 +67,8 @@ class LinearPolicy(Policy):
         fields.update(dim=self.dim, n_actions=self.n_actions)
         if hasattr(self, "sigma"):
             fields["sigma"] = self.sigma
+        if getattr(self, "initial", None) is not None:
+            fields["initial"] = [list(row) for row in self.initial]
         return fields
 
 
@@ -105,12 +108,33 @@ class LinearSoftmax(LinearPolicy):
 
 @dataclass(frozen=True)
 class LinearGaussian(LinearPolicy):
-    """pi(a|s) = N(a; theta^T phi(s), sigma^2 I) over ``n_actions`` continuous action dimensions."""
+    """pi(a|s) = N(a; theta^T phi(s), sigma^2 I) over ``n_actions`` continuous action dimensions.
+
+    ``initial`` (dim rows of n_actions numbers) is theta before learning, e.g. a known
+    controller's gains; by default theta starts at 0.
+    """
 
     actions: ClassVar[str] = "gaussian"
     dim: int
     n_actions: int
     sigma: float
+    initial: tuple[tuple[float, ...], ...] | None = None
+
+    def __post_init__(self) -> None:
+        if self.initial is not None:
+            shape = np.shape(self.initial)
+            if shape != (self.dim, self.n_actions):
+                raise ValueError(
+                    f"initial must have shape (dim, n_actions) = ({self.dim}, "
+                    f"{self.n_actions}), got {shape}"
+                )
+            object.__setattr__(self, "initial", tuple(tuple(map(float, r)) for r in self.initial))
+
+    def init(self, key: jax.Array | None = None) -> jax.Array:
+        """theta = ``initial``, or 0 (mean action 0); the key is not needed."""
+        if self.initial is None:
+            return super().init(key)
+        return jnp.asarray(self.initial, jnp.float32)
 
     def mean(self, theta: jax.Array, idx: jax.Array, val: jax.Array) -> jax.Array:
         """The mean action theta^T phi(s)."""
