@@ -123,13 +123,14 @@ def test_reproduce_quick_writes_every_file_of_the_report(tmp_path, capsys):
     assert main(["reproduce", "--quick", "--out", str(out)]) == 0
     report = (out / "report.md").read_text()
     for letter, task in zip(
-        "abcde",
+        "abcdef",
         [
             "mountain-car-unaliased",
             "mountain-car-aliased",
             "mountain-car-4feature",
             "robot-arm",
             "robot-arm-continuous",
+            "helicopter-gust",
         ],
         strict=True,
     ):
@@ -137,7 +138,9 @@ def test_reproduce_quick_writes_every_file_of_the_report(tmp_path, capsys):
         for name in ("config.json", "curves.csv", "summary.json", "figure.png"):
             assert (out / f"panel-{letter}" / name).stat().st_size > 0
         assert f"`{task}`" in report and f"](panel-{letter}.png)" in report
-    assert report.count("| offer |") == 5 and report.count("| pg |") == 5
+    assert report.count("| offer |") == 6 and report.count("| pg |") == 6
+    assert (out / "panel-f" / "episode.png").stat().st_size > 0
+    assert "](panel-f/episode.png)" in report and "| OFFER |" in report
     assert "Total wall time" in report
     assert main(["reproduce", "--quick", "--out", str(out)]) == 2
     assert "already holds a report" in capsys.readouterr().err

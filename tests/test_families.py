@@ -601,3 +601,28 @@ def test_secondary_optimisation_reaches_the_trace_minimising_categorical():
     # and the test has power: the start (uniform) and p are far away
     assert np.all(np.abs(final.mean(axis=0) - np.array(P_OPT)) > 0.1)
     assert np.max(np.abs(final.mean(axis=0) - 1 / 3)) > 0.1
+
+
+def test_a_member_of_one_cell_adds_no_label_to_the_strata():
+    """The helicopter's wind (Normal, one cell) next to its gust flag: strata calm and gust."""
+    ev = Product(wind=Normal(0.0, 0.2, shape=(2,), cells=1), gust=Bernoulli(0.01, ("calm", "gust")))
+    assert ev.n_strata == 2 and ev.stratum_names() == ("calm", "gust")
+    np.testing.assert_allclose(ev.stratum_p(), [0.99, 0.01])
+
+
+def test_an_uncontrolled_variable_is_always_drawn_from_p():
+    """Uncontrolled(Normal): no proposal parameters, f = p for it (its weight factor is 1), its
+    draws follow p under any psi, and only the other members are learned and reported."""
+    from offer.envvars import Uncontrolled, importance_weight
+
+    ev = Product(wind=Uncontrolled(Normal(0.0, 0.2, shape=(2,))), gust=Bernoulli(0.01))
+    assert ev.psi_size == 1 and ev.report_names() == ("gust",)
+    psi = ev.psi_init(0.5, 1e-3)
+    keys = jax.random.split(jax.random.PRNGKey(3), N_SAMPLES)
+    z = np.asarray(jax.vmap(ev.sample_f, (0, None))(keys, psi), np.float64)
+    for i in range(2):
+        _check_continuous(z[:, i], scipy.stats.norm(0.0, 0.2), f"wind[{i}]")
+    w = jax.vmap(lambda z: importance_weight(ev.log_p(z), ev.log_f(psi, z)))(jnp.asarray(z))
+    np.testing.assert_allclose(w, np.where(z[:, 2] > 0.5, 0.01 / 0.5, 0.99 / 0.5), rtol=1e-5)
+    assert ev.grad_log_f(psi, jnp.asarray(z[0])).shape == (1,)
+    assert ev.describe()["variables"]["wind"]["uncontrolled"] is True

@@ -228,3 +228,49 @@ def test_the_weighted_gradient_is_unbiased_on_wind_and_gust(gust_task):
             assert np.all(z_scores < 4), z_scores
         else:
             assert np.max(z_scores) > 5, z_scores
+
+
+def test_euler_angles_of_single_axis_rotations():
+    from offer.envs.helicopter import quat_from_rotation
+    from offer.helicopter_study import euler_degrees
+
+    for axis in range(3):
+        for degrees in (-25.0, 10.0, 40.0):
+            phi = jnp.zeros(3).at[axis].set(np.radians(degrees))
+            want = np.zeros(3)
+            want[axis] = degrees
+            np.testing.assert_allclose(euler_degrees(quat_from_rotation(phi)), want, atol=1e-4)
+
+
+def test_crashes_are_counted_per_stratum(gust_task):
+    """``ended_early``: with theta = 0 (all controls 0, so no collective) the helicopter falls
+    (w passes 5 m/s on step 6, the reference's figure) and crashes in every episode; the
+    baseline controller never does in calm air."""
+    from offer.helicopter_study import final_strata
+
+    task = dataclasses.replace(gust_task, env=Helicopter(HelicopterParams(max_steps=100)))
+    start = task.policy.init(None)
+    falling = jnp.zeros_like(start)
+    result = final_strata(task, jnp.stack([start, falling]), episodes=8)
+    np.testing.assert_array_equal(result.crashed[1], [1.0, 1.0])
+    assert result.crashed[0, 0] == 0.0
+    np.testing.assert_allclose(result.combined, result.cost @ task.envvars.stratum_p(), rtol=1e-5)
+
+
+def test_a_traced_episode_follows_the_environment(gust_task, tmp_path):
+    from offer.helicopter_study import plot_episodes, trace_episode
+
+    task, theta = gust_task, gust_task.policy.init(None)
+    z, key = jnp.asarray([0.2, -0.1, 1.0]), jax.random.PRNGKey(4)
+    trace = trace_episode(task, theta, z, key)
+    state = task.env.reset(jax.random.fold_in(key, 1), z)
+    for t in range(30):  # the same steps by hand, with the policy's mean action
+        idx, val = task.features(task.env.observation(state))
+        _, mean = task.policy.act(theta, idx, val, jnp.zeros(4))
+        state, _, _ = task.env.step(jax.random.fold_in(key, t), state, mean)
+        np.testing.assert_allclose(trace["position"][t], state.position, rtol=1e-4, atol=1e-5)
+    onset, gust = float(state.gust[2]), trace["gust"]
+    assert gust.max() == pytest.approx(task.env.gust.speed, rel=1e-2)
+    assert np.all(gust[(trace["time"] < onset) | (trace["time"] > onset + 4.1)] == 0.0)
+    path = plot_episodes({"baseline controller": trace}, tmp_path / "episode.png", "test")
+    assert path.stat().st_size > 10_000

@@ -12,6 +12,9 @@ normalisation; curvature "auto", i.e. the Fisher form) is timed at 48 and 256 ru
 Adam in place of Newton at 48 runs; each MLP row runs in a fresh subprocess, so that its
 ``peak_rss_mib`` is that row's alone.
 
+The helicopter row (``bench_helicopter``) trains ``helicopter-gust`` at its defaults (48 runs)
+and flies the bare simulator with the baseline controller, to show what the learner adds.
+
 The Gymnasium adapter's rows (``bench_host``) time ``rollout_batch`` of B episodes of
 CartPole-v1 (ragged: a random policy drops the pole after 10 to 100 steps) and Pendulum-v1
 (always 200 steps) stepped on the host (theta = 0; steps counted by the mask;
@@ -51,6 +54,7 @@ GYMNAX_BATCH = 1024
 MLP_HIDDEN = (64, 64)
 MLP_RUNS = (48, 256)  # Newton (Fisher curvature)
 MLP_ADAM_RUNS = (48,)  # Adam: the MLP's cost without curvature
+HELICOPTER_RUNS = 48
 
 
 def peak_rss_mib() -> float:
@@ -188,6 +192,39 @@ def bench_mlp_isolated(
     tail = (proc.stderr.strip().splitlines() or ["no output"])[-1]
     log(f"  mlp row in a subprocess failed (exit {proc.returncode}: {tail}); timing it here")
     return bench_mlp_row(spec)
+
+
+def bench_helicopter(runs: int = HELICOPTER_RUNS, episodes: int = 50) -> dict[str, Any]:
+    """``helicopter-gust``: full OFFER training of ``runs`` runs (its defaults, 600-step
+    episodes), and the bare simulator flying ``runs`` episodes with the baseline controller."""
+    from offer.envs.helicopter import baseline_controller
+
+    task = make("helicopter-gust")
+    config = task.defaults.replace(episodes=episodes, eval_every=episodes)
+    row = bench_offer(task, config, runs)
+    env = task.env
+    z = jax.numpy.zeros((runs, task.envvars.size))
+
+    def fly(key: jax.Array) -> jax.Array:
+        def episode(k: jax.Array, z: jax.Array) -> jax.Array:
+            def body(state: Any, t: jax.Array) -> tuple[Any, jax.Array]:
+                action = baseline_controller(env.observation(state))
+                state, cost, _ = env.step(jax.random.fold_in(k, t), state, action)
+                return state, cost
+
+            return jax.lax.scan(body, env.reset(k, z), jax.numpy.arange(env.max_steps))[1].sum()
+
+        return jax.vmap(episode)(jax.random.split(key, runs), z)
+
+    compiled = jax.jit(fly).lower(jax.random.PRNGKey(0)).compile()
+    times = []
+    for r in range(5):
+        start = time.perf_counter()
+        jax.block_until_ready(compiled(jax.random.PRNGKey(r)))
+        times.append(time.perf_counter() - start)
+    row["task"] = task.name
+    row["simulator_steps_per_s"] = runs * env.max_steps / float(np.median(times))
+    return row
 
 
 def bench_numpy(task: Task, config: Config, seconds: float) -> dict[str, Any]:
@@ -367,11 +404,12 @@ def run_benchmark(
     host_seconds: float = 4.0,
     mlp_runs: tuple[int, ...] = MLP_RUNS,
     mlp_adam_runs: tuple[int, ...] = MLP_ADAM_RUNS,
+    helicopter_runs: int = HELICOPTER_RUNS,
 ) -> dict[str, Any]:
     """The whole benchmark: OFFER (linear policy) at each runs value, the MLP policy (Newton at
     ``mlp_runs``, Adam at ``mlp_adam_runs``, each row in a fresh process), both peers, then the
     Gymnasium adapter against raw Gymnasium (``bench_host``; no rows if ``host_batches`` is
-    empty)."""
+    empty) and the helicopter (``bench_helicopter``; none if ``helicopter_runs`` is 0)."""
     task = make(TASK)
     config = Config(episodes=episodes, eval_every=min(episodes, Config().eval_every)).validated()
     rows = []
@@ -383,6 +421,12 @@ def run_benchmark(
         mlp_rows.append(bench_mlp_isolated(config.replace(primary=primary), mlp_r, log=log))
         row = mlp_rows[-1]
         log(f"  {row['policy']} {primary} runs {mlp_r:>4}: {row['env_steps_per_s']:.3g} steps/s")
+    helicopter = bench_helicopter() if helicopter_runs else {}
+    if helicopter:
+        log(
+            f"  helicopter-gust runs {helicopter['runs']}: {helicopter['env_steps_per_s']:.3g} "
+            f"steps/s (bare simulator {helicopter['simulator_steps_per_s']:.3g})"
+        )
     numpy_peer = bench_numpy(task, config, numpy_seconds)
     gym_peer = bench_gymnasium(gym_steps)
     host = bench_host(host_batches, host_seconds) if host_batches else []
@@ -414,6 +458,7 @@ def run_benchmark(
         "eval_every": config.eval_every,
         "gymnasium_adapter": host,
         "gymnax_adapter": gymnax_row,
+        "helicopter": helicopter,
     }
 
 
@@ -482,6 +527,16 @@ def format_table(result: dict[str, Any]) -> str:
                 f"{row['raw_steps_per_s']:,.0f} | {row['overhead']:.2f}x | "
                 f"{row['mean_episode_steps']:.1f} |"
             )
+    heli = result.get("helicopter", {})
+    if heli:
+        lines += [
+            "",
+            f"{heli['task']} (linear Gaussian, {heli['episodes_per_run']} episodes of 600 steps "
+            f"per run, {heli['runs']} runs): {heli['env_steps_per_s']:,.0f} used env steps/s "
+            f"in training ({heli['s_per_1000_episodes_per_run']:.1f} s per 1,000 episodes per "
+            f"run); the bare simulator with the baseline controller, {heli['runs']} episodes "
+            f"vmapped: {heli['simulator_steps_per_s']:,.0f} steps/s",
+        ]
     gx = result.get("gymnax_adapter", {})
     if "note" in gx:
         lines += ["", f"gymnax adapter: {gx['note']}"]

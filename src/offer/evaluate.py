@@ -22,10 +22,12 @@ from offer.tasks import Task
 
 
 class StrataEstimate(NamedTuple):
-    """Mean total penalty per stratum and the variance of one episode's total, (R, n_strata)."""
+    """Per stratum, (R, n_strata): the mean total penalty, the variance of one episode's total,
+    and the fraction of episodes that ended before ``max_steps`` (a crash, for the helicopter)."""
 
     mean: jax.Array
     var: jax.Array
+    ended_early: jax.Array
 
 
 def evaluate_strata(keys: jax.Array, task: Task, theta: Any, episodes: int) -> StrataEstimate:
@@ -48,7 +50,8 @@ def evaluate_strata(keys: jax.Array, task: Task, theta: Any, episodes: int) -> S
     trajs = rollout_batch(episode_keys.reshape(-1, *keys.shape[1:]), task, theta, z, owner)
     totals = jnp.sum(trajs.penalty, axis=1).reshape(shape)
     var = jnp.var(totals, axis=2, ddof=1) if episodes > 1 else jnp.full(shape[:2], jnp.nan)
-    return StrataEstimate(totals.mean(axis=2), var)
+    early = (jnp.sum(trajs.mask, axis=1) < task.env.max_steps).reshape(shape)
+    return StrataEstimate(totals.mean(axis=2), var, early.mean(axis=2))
 
 
 def combine_strata(task: Task, penalty_strata: jax.Array) -> jax.Array:

@@ -1,4 +1,4 @@
-"""``offer reproduce``: every panel of the paper's Figure 1 (plus the continuous arm) and a report.
+"""``offer reproduce``: every panel of the paper's Figure 1 (plus two beyond it) and a report.
 
 Each panel is one task run with OFFER and PG at the defaults; the report puts our final numbers
 next to the paper's claims and says, claim by claim, whether the claim holds under an explicit
@@ -32,6 +32,7 @@ class Panel:
     task: str
     title: str
     claims: Callable[[Task, dict[str, Curves]], list[Claim]]
+    extras: Callable[[Task, dict[str, Curves], Path], list[str]] | None = None  # more report
 
 
 def _final(x: np.ndarray) -> tuple[float, float]:
@@ -177,6 +178,30 @@ def _continuous_claims(task: Task, c: dict[str, Curves]) -> list[Claim]:
     return out
 
 
+def _helicopter_claims(task: Task, c: dict[str, Curves]) -> list[Claim]:
+    offer, pg = c["offer"], c["pg"]
+    holds, fig = _lower(offer.penalty, pg.penalty)
+    out = [("(ours) OFFER's expected cost is lower than PG's (by > 2 s.e.)", fig, holds)]
+    holds, fig = _lower(_stratum(task, offer, "gust"), _stratum(task, pg, "gust"))
+    out.append(("(ours) OFFER's cost in gusts is lower than PG's (by > 2 s.e.)", fig, holds))
+    p = float(task.envvars.members["gust"].p)
+    gust, calm = _stratum(task, pg, "gust")[:, 0], _stratum(task, pg, "calm")[:, 0]
+    out.append(
+        (
+            "(ours) the gust is significant: at the start p J(gust) > (1 - p) J(calm)",
+            f"{p * gust.mean():,.4g} vs {(1 - p) * calm.mean():,.4g}",
+            p * gust.mean() > (1 - p) * calm.mean(),
+        )
+    )
+    return out
+
+
+def _helicopter_extras(task: Task, c: dict[str, Curves], out: Path) -> list[str]:
+    from offer.helicopter_study import study_lines
+
+    return study_lines(task, c, out)
+
+
 PANELS = (
     Panel(
         "a",
@@ -199,6 +224,13 @@ PANELS = (
         "robot-arm-continuous",
         "beyond the paper: arm with a continuous wall position",
         _continuous_claims,
+    ),
+    Panel(
+        "f",
+        "helicopter-gust",
+        "beyond the paper: helicopter hovering with a rare gust (the paper's future work)",
+        _helicopter_claims,
+        _helicopter_extras,
     ),
 )
 
@@ -287,6 +319,8 @@ def reproduce(
         for claim, figures, holds in panel.claims(task, curves):
             lines.append(f"| {claim} | {figures} | {'yes' if holds else '**no**'} |")
         lines.append("")
+        if panel.extras is not None:
+            lines += panel.extras(task, curves, panel_dir)
     m = machine()
     lines.append(
         f"Total wall time: {time.perf_counter() - total_start:.0f} s on {m['cpu']} "

@@ -323,6 +323,9 @@ def _robot_arm_continuous() -> Task:
 HOVER_STEPS = 600  # 60 s of flight: the competition's 6000 would cost 10x the compute per run
 HOVER_WIND_STD = 0.2  # 2008 wind parameters ~ N(0, 0.2^2) per axis: 1 m/s std, 5 m/s at 5 std
 HOVER_SIGMA = 0.02  # the policy's exploration noise on each of the four controls in [-1, 1]
+# the largest of 0.01, 0.003, 0.001 at which neither OFFER's nor PG's median run diverged on
+# helicopter-gust (16 runs, 10,000 episodes, seed 0; docs/helicopter/README.md); at 0.05 both do
+HOVER_ALPHA = 0.001
 GUST = Gust(speed=15.0, duration=4.0, earliest=5.0, latest=45.0)
 
 
@@ -344,6 +347,7 @@ def _helicopter(gust: bool) -> Task:
         envvars=Product(**envvars),
         features=features,
         policy=LinearGaussian(features.dim, 4, sigma=HOVER_SIGMA, initial=BASELINE_GAINS),
+        defaults=Config(alpha=HOVER_ALPHA, eval_every=500),
         description=f"beyond the paper: XCell Tempest hovering for {HOVER_STEPS // 10} s in a"
         f" static wind ~ N(0, {5 * HOVER_WIND_STD:g} m/s) per axis{what}; linear Gaussian"
         " policy on the 12 observations and a bias, from the competition's baseline controller",

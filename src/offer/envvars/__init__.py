@@ -11,6 +11,7 @@ A task's variables are a ``Product`` of named families, each in its own module:
 - ``Normal(mean, std, shape=())``: a diagonal Normal; the proposal has a learned mean and log std.
 - ``Beta(a, b, low=0, high=1)``: a variable that lives in an interval; the proposal is a Beta
   with learned log a and log b.
+- ``Uncontrolled(v)``: any of these drawn from p only (no proposal is learned for it).
 
 Each family owns log p, log f_psi, its gradient, sampling, the projection that keeps w = p/f
 bounded, its strata for evaluation and what is reported. ``Product`` lays the families' z and psi
@@ -23,6 +24,7 @@ from offer.envvars.beta import Beta
 from offer.envvars.categorical import Categorical
 from offer.envvars.normal import Normal
 from offer.envvars.product import Product
+from offer.envvars.uncontrolled import Uncontrolled
 
 __all__ = [
     "MAX_STRATA",
@@ -31,6 +33,7 @@ __all__ = [
     "Categorical",
     "Normal",
     "Product",
+    "Uncontrolled",
     "importance_weight",
     "logit",
 ]

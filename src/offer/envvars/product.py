@@ -268,11 +268,12 @@ class Product:
         return rows
 
     def stratum_names(self) -> tuple[str, ...]:
-        """Labels of the strata (``penalty_<label>`` columns): the members' non-empty labels."""
+        """Labels of the strata (``penalty_<label>`` columns): the members' non-empty labels
+        (a member of one stratum, or one drawn from p, has none)."""
         if self.n_strata == 1:
             return ("all",)
         names: list[tuple[str, ...]] = [()]
         for n, m in self.members.items():
-            labels = ("",) if self._coarse(m) else m.stratum_labels(n)
+            labels = ("",) if self._coarse(m) or m.n_strata == 1 else m.stratum_labels(n)
             names = [row + (lab,) for lab in labels for row in names]
         return tuple("+".join(part for part in row if part) or "none" for row in names)
