@@ -157,6 +157,7 @@ def test_the_gust_is_a_significant_rare_event(gust_task):
     assert low > high, (low, high)
 
 
+@pytest.mark.slow
 def test_the_weighted_gradient_is_unbiased_on_wind_and_gust(gust_task):
     """E_f[w g] = E_p[g] for a proposal far from p in both variables (gust 0.5, wind shifted
     and wider), and so is that of the episode's cost, J; without the weights the estimate is
@@ -274,3 +275,23 @@ def test_a_traced_episode_follows_the_environment(gust_task, tmp_path):
     assert np.all(gust[(trace["time"] < onset) | (trace["time"] > onset + 4.1)] == 0.0)
     path = plot_episodes({"baseline controller": trace}, tmp_path / "episode.png", "test")
     assert path.stat().st_size > 10_000
+
+
+@pytest.mark.slow
+def test_the_study_of_a_results_directory(tmp_path):
+    """``offer run helicopter-gust`` (tiny budget), then the study: a row per policy with crash
+    rates per stratum, the rendering, and a clear error for a task without gusts."""
+    from offer.cli import main
+    from offer.helicopter_study import study_dir
+
+    out = tmp_path / "heli"
+    flags = ["--runs", "2", "--episodes", "2", "--eval-every", "2", "--eval-episodes", "2"]
+    assert main(["run", "helicopter-gust", *flags, "--out", str(out)]) == 0
+    text = study_dir(out).read_text()
+    for name in ("| baseline controller (start) |", "| OFFER |", "| PG |", "crashed gust"):
+        assert name in text
+    assert (out / "episode.png").stat().st_size > 10_000 and "](episode.png)" in text
+    hover = tmp_path / "hover"
+    assert main(["run", "helicopter-hover", *flags, "--algo", "pg", "--out", str(hover)]) == 0
+    with pytest.raises(ValueError, match="not of a helicopter task with gusts"):
+        study_dir(hover)

@@ -123,20 +123,19 @@ def _mean_se(x: np.ndarray) -> str:
     return f"{x.mean():,.4g} ± {x.std(ddof=1) / math.sqrt(len(x)):,.2g}"
 
 
-def _median_run(curves: Curves) -> int:
-    final = curves.penalty[:, -1]
-    return int(np.argsort(final)[len(final) // 2])
-
-
-def study_lines(task: Task, curves: dict[str, Curves], out: Path) -> list[str]:
-    """Evaluate the final policies per stratum (crash rates), render one gust episode of the
-    baseline controller and of PG's and OFFER's median runs; write them under ``out``."""
+def study_lines(
+    task: Task, thetas: dict[str, Any], finals: dict[str, np.ndarray], out: Path
+) -> list[str]:
+    """Evaluate each algorithm's final policies (``thetas``, runs on the leading axis) per
+    stratum (crash rates), render one gust episode of the baseline controller and of each
+    algorithm's median run by ``finals`` (its final expected cost per run); write the figure
+    under ``out`` and return the report's markdown lines."""
     labels = task.envvars.stratum_names()
     p = task.envvars.stratum_p()
     initial = jax.tree.map(lambda x: x[None], task.policy.init(None))
     rows = {"baseline controller (start)": final_strata(task, initial)}
-    for algo, c in curves.items():
-        rows[NAMES[algo]] = final_strata(task, c.final_state.theta)
+    for algo, theta in thetas.items():
+        rows[NAMES.get(algo, algo)] = final_strata(task, theta)
     head = ["policy", "expected cost"]
     for s in labels:
         head += [f"cost {s}", f"crashed {s}"]
@@ -162,20 +161,57 @@ def study_lines(task: Task, curves: dict[str, Curves], out: Path) -> list[str]:
     z = task.envvars.stratum_sample(jax.random.PRNGKey(STUDY_SEED), jnp.asarray(len(labels) - 1))
     key = jax.random.PRNGKey(STUDY_SEED + 1)
     traces = {"baseline controller": trace_episode(task, task.policy.init(None), z, key)}
-    for algo, c in curves.items():
-        run = _median_run(c)
-        theta = jax.tree.map(lambda x, run=run: x[run], c.final_state.theta)
-        traces[NAMES[algo]] = trace_episode(task, theta, z, key)
+    for algo, theta in thetas.items():
+        run = int(np.argsort(finals[algo])[len(finals[algo]) // 2])
+        median = jax.tree.map(lambda x, run=run: x[run], theta)
+        traces[NAMES.get(algo, algo)] = trace_episode(task, median, z, key)
     wind = ", ".join(f"{5 * float(v):.2f}" for v in z[:2])
     path = plot_episodes(
         traces, out / "episode.png", f"{task.name}: one gust episode, wind ({wind}) m/s"
     )
     flown = ", ".join(f"{k} {int(t['flown'])}" for k, t in traces.items())
     lines += [
-        f"![one gust episode]({out.name}/{path.name})",
+        f"![one gust episode]({path.name})",
         "",
         f"One gust episode (the same wind, gust and noise for each; PG's and OFFER's median runs"
         f" by final expected cost, mean actions); steps flown of {task.env.max_steps}: {flown}.",
         "",
     ]
     return lines
+
+
+def study_of_curves(task: Task, curves: dict[str, Curves], out: Path) -> list[str]:
+    """``study_lines`` for curves just trained (``offer reproduce``)."""
+    thetas = {algo: c.final_state.theta for algo, c in curves.items()}
+    return study_lines(task, thetas, {a: c.penalty[:, -1] for a, c in curves.items()}, out)
+
+
+def study_dir(out: str | Path) -> Path:
+    """``study_lines`` for a results directory of a helicopter task: writes ``study.md`` and
+    ``episode.png`` into it and returns the path of ``study.md``."""
+    from offer.checkpoint import restore_params, task_of
+    from offer.results import load_results
+
+    out = Path(out)
+    task, curves = task_of(out), load_results(out)["curves"]
+    if getattr(task.env, "gust", None) is None:
+        raise ValueError(f"{out} holds results of {task.name}, not of a helicopter task with gusts")
+    thetas, finals = {}, {}
+    for algo in dict.fromkeys(curves["algo"]):
+        thetas[algo] = jax.tree.map(jnp.asarray, restore_params(out, algo)["theta"])
+        sel = curves["algo"] == algo
+        last = curves["episode"][sel].max()
+        finals[algo] = curves["penalty"][sel & (curves["episode"] == last)]
+    lines = [f"# What was learned on {task.name} ({out.name})", ""]
+    lines += study_lines(task, thetas, finals, out)
+    path = out / "study.md"
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+if __name__ == "__main__":
+    import sys
+
+    if len(sys.argv) != 2:
+        raise SystemExit("usage: python -m offer.helicopter_study RESULTS_DIR")
+    print(study_dir(sys.argv[1]))

@@ -197,9 +197,12 @@ def _helicopter_claims(task: Task, c: dict[str, Curves]) -> list[Claim]:
 
 
 def _helicopter_extras(task: Task, c: dict[str, Curves], out: Path) -> list[str]:
-    from offer.helicopter_study import study_lines
+    from offer.helicopter_study import study_of_curves
 
-    return study_lines(task, c, out)
+    return [
+        line.replace("](episode.png)", f"]({out.name}/episode.png)")
+        for line in study_of_curves(task, c, out)
+    ]
 
 
 PANELS = (

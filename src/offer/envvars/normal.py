@@ -4,9 +4,11 @@ psi = (mu, log sigma), each of the variable's shape, laid end to end. The propos
 in [std, 4 std] and its mean within mean +- 6 std (``project``), so f > 0 everywhere (assumption
 1). A proposal wider than p keeps w = p/f bounded; at sigma = std with the mean shifted by d, w is
 unbounded in the far tail but its second moment E_f[w^2] = exp(d^2/std^2) stays finite (at most
-e^36 per entry at the 6-std limit), so the estimator's variance is finite. OFFER starts
-from mu = mean and sigma = 2 std (``psi_init``), wide enough to sample the thin tails, as a flag's
-proposal starts at 0.5 rather than at p.
+e^36 per entry at the 6-std limit), so the estimator's variance is finite, though not small:
+on ``helicopter-gust`` Alg. 5 drives the wind's mean to that limit in 9 of 48 runs and the
+weights degenerate (docs/helicopter/README.md; ``Uncontrolled`` draws a variable from p).
+OFFER starts from mu = mean and sigma = 2 std (``psi_init``), wide enough to sample the thin
+tails, as a flag's proposal starts at 0.5 rather than at p.
 
 Strata, per dimension: ``cells`` equal-width cells over mean +- 6 std (the tails beyond folded
 into the end cells) with their exact probabilities under p; a product of dimensions has
