@@ -263,7 +263,7 @@ def test_a_traced_episode_follows_the_environment(gust_task, tmp_path):
 
     task, theta = gust_task, gust_task.policy.init(None)
     z, key = jnp.asarray([0.2, -0.1, 1.0]), jax.random.PRNGKey(4)
-    trace = trace_episode(task, theta, z, key)
+    trace = trace_episode(task, np.asarray(theta), z, key)  # as saved: NumPy arrays
     state = task.env.reset(jax.random.fold_in(key, 1), z)
     for t in range(30):  # the same steps by hand, with the policy's mean action
         idx, val = task.features(task.env.observation(state))

@@ -425,6 +425,44 @@ def _cmd_bench(args: argparse.Namespace) -> None:
         print(f"wrote {args.out}")
 
 
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    """Run a sweep; the exit status is the number of failed cells (at most 100)."""
+    from offer.sweep import prepare, run_local
+
+    spec, out, index = prepare(args.spec, args.out)
+    cells = spec.cells()
+    print(
+        f"sweep: {len(cells)} cells ({len(spec.tasks)} task(s) x {len(spec.points)} point(s) x "
+        f"{len(spec.seeds)} seed(s)), {', '.join(spec.algos)}, {spec.runs} runs each; "
+        f"backend {args.backend}; in {out}/",
+        file=sys.stderr,
+    )
+
+    def log(message: str) -> None:
+        print(message, file=sys.stderr, flush=True)
+
+    if args.backend == "ray":
+        from offer.sweep_ray import run_ray
+
+        failed = run_ray(spec, out, index, log, args.address)
+    else:
+        if args.address is not None:
+            raise UsageError("--address is for --backend ray")
+        with StopOnSignals() as signals:
+            failed = run_local(spec, out, index, log, signals.caught)
+    print(f"sweep: {len(cells) - failed} of {len(cells)} cells done; {failed} failed ({out}/)")
+    return min(failed, 100)
+
+
+def _cmd_compare(args: argparse.Namespace) -> None:
+    from offer.compare import compare
+
+    out = args.out or (args.dirs[0] if len(args.dirs) == 1 else "compare")
+    paths = compare(args.dirs, out)
+    print(paths["table"].read_text())
+    print(f"wrote {paths['table']}, {paths['csv']}, {paths['figure']}")
+
+
 def _fresh_dir(stem: Path) -> Path:
     """``stem``, or ``stem-2``, ``stem-3``, ... whichever does not exist yet."""
     path, n = stem, 1
@@ -521,6 +559,20 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--out", default=None, help="write the result as JSON to this file")
     bench.add_argument("--force", action="store_true", help="overwrite --out")
     bench.set_defaults(func=_cmd_bench)
+    sweep = sub.add_parser("sweep", help="run a grid of cells (tasks x parameters x seeds)")
+    sweep.add_argument("spec", help="the sweep's TOML file")
+    sweep.add_argument("--out", required=True, help="the sweep's directory (re-run to resume)")
+    sweep.add_argument("--backend", choices=("local", "ray"), default="local")
+    sweep.add_argument(
+        "--address", default=None, help="an existing Ray cluster (e.g. auto); default: a new one"
+    )
+    sweep.set_defaults(func=_cmd_sweep)
+    cmp = sub.add_parser("compare", help="one table, CSV and figure over sweeps or results")
+    cmp.add_argument("dirs", nargs="+", help="sweep directories or results directories")
+    cmp.add_argument(
+        "--out", default=None, help="where to write (default: the one DIR given, else compare/)"
+    )
+    cmp.set_defaults(func=_cmd_compare)
     return parser
 
 
@@ -540,14 +592,14 @@ def main(argv: list[str] | None = None) -> int:
     warnings.formatwarning = lambda message, *_: f"offer: warning: {message}\n"
     try:
         args = build_parser().parse_args(argv)
-        args.func(args)
+        status = args.func(args)
     except Interrupted as stopped:
         print(f"offer: {stopped}", file=sys.stderr)
         return 128 + (getattr(stopped, "signal", None) or signal.SIGINT)
     except (UsageError, ConfigError, OSError, NonFiniteError, ValueError) as err:
         print(f"offer: error: {err}", file=sys.stderr)
         return 2
-    return 0
+    return status or 0
 
 
 if __name__ == "__main__":

@@ -37,6 +37,7 @@ class FinalStrata(NamedTuple):
 
 def final_strata(task: Task, theta: Any, episodes: int = STUDY_EPISODES) -> FinalStrata:
     """Evaluate a batch of final policies (leading axis R on theta's leaves) per stratum."""
+    theta = jax.tree.map(jnp.asarray, theta)
     runs = jax.tree.leaves(theta)[0].shape[0]
     keys = jax.random.split(jax.random.PRNGKey(STUDY_SEED), runs)
     run = jax.jit(lambda k, th: evaluate_strata(k, task, th, episodes))
@@ -58,6 +59,7 @@ def trace_episode(task: Task, theta: Any, z: jax.Array, key: jax.Array) -> dict[
     """One episode with the policy's mean actions: time (s), position (m), attitude (degrees),
     gust speed (m/s) per step, and the steps flown."""
     env, policy, features = task.env, task.policy, task.features
+    theta = jax.tree.map(jnp.asarray, theta)  # a run's saved parameters may be NumPy arrays
     duration = env.gust.duration if env.gust is not None else 1.0
     zero_noise = jnp.zeros(policy.noise(key, 1).shape[1:])
 

@@ -1,0 +1,173 @@
+"""``offer sweep`` and ``offer compare``: specs, the local backend, resume and the report.
+
+The Ray backend's tests are in ``test_sweep_ray.py`` (``-m ray``)."""
+
+import csv
+import json
+
+import pytest
+
+from offer.cli import main
+from offer.sweep import Index, parse_spec, prepare, run_local
+
+TINY = """
+tasks = ["mountain-car-unaliased"]
+algos = ["offer", "pg"]
+runs = 2
+seeds = [0, 1]
+[config]
+episodes = 20
+eval_every = 10
+eval_episodes = 2
+[grid]
+alpha = [0.03, 0.05]
+"""
+
+
+def rows_without_timing(path):
+    """compare.csv's rows without the columns that differ between runs (time, location)."""
+    with open(path) as f:
+        return [
+            {k: v for k, v in row.items() if k not in ("wall_s", "path")}
+            for row in csv.DictReader(f)
+        ]
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ('tasks = ["robot-arm"]\nspeed = 3', "unknown sweep key(s) speed"),
+        ('tasks = ["robot-arm"]\n[grid]\nalhpa = [0.1]', "unknown Config field(s) alhpa"),
+        ('tasks = ["robot-arm"]\n[grid]', "[grid] is empty"),
+        ('tasks = ["robot-arm"]\n[grid]\nalpha = []', "alpha must be a non-empty list"),
+        ('tasks = ["robot-arm"]\n[grid]\nalpha = ["fast"]', "alpha = 'fast' is not a number"),
+        ('tasks = ["robot-arm"]\n[grid]\nalpha = [-0.1]', "alpha must be > 0"),
+        ('tasks = ["robot-arm"]\n[config]\nepisodes = 2.5', "episodes = 2.5 is not an integer"),
+        ('tasks = ["robot-arm"]\n[config]\nalgo = "pg"', "unknown Config field(s) algo"),
+        ('tasks = ["robot-arm"]\nruns = 0', "runs must be an integer >= 1"),
+        ('tasks = ["robot-arm"]\nseeds = "0"', "seeds must be a non-empty list of integers"),
+        ('tasks = ["robot-arm"]\nalgos = ["ppo"]', "algos must be a non-empty list"),
+        ('tasks = ["no-such-task"]', "task 'no-such-task': unknown task"),
+        ("tasks = []", "tasks must be a non-empty list"),
+        ('tasks = ["robot-arm"', "is not valid TOML"),
+    ],
+)
+def test_a_bad_spec_gets_one_line_and_exit_2(tmp_path, capsys, text, message):
+    spec = tmp_path / "sweep.toml"
+    spec.write_text(text)
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and message in err[0], err
+    assert not (tmp_path / "out").exists()  # nothing ran, nothing was written
+
+
+def test_the_grid_is_a_cartesian_product_named_from_its_parameters():
+    spec = parse_spec(
+        {
+            "tasks": ["a", "b"],
+            "seeds": [0, 1, 2],
+            "grid": {"alpha": [0.03, 0.1], "proposal_lr": [0.02]},
+            "cells": [{"alpha": 0.5, "critic": "ac"}],
+        }
+    )
+    cells = spec.cells()
+    assert len(cells) == 2 * 3 * 3
+    assert cells[0].name == "a--alpha=0.03--proposal_lr=0.02--seed=0"
+    assert {c.name for c in cells if c.params.get("critic")} == {
+        f"{t}--alpha=0.5--critic=ac--seed={s}" for t in "ab" for s in range(3)
+    }
+
+
+def test_another_sweeps_directory_is_refused(tmp_path, capsys):
+    spec = tmp_path / "sweep.toml"
+    spec.write_text(TINY)
+    prepare(spec, tmp_path / "out")
+    other = tmp_path / "other.toml"
+    other.write_text(TINY.replace("seeds = [0, 1]", "seeds = [5]"))
+    assert main(["sweep", str(other), "--out", str(tmp_path / "out")]) == 2
+    assert "holds another sweep" in capsys.readouterr().err
+    (tmp_path / "results").mkdir()
+    (tmp_path / "results" / "curves.csv").write_text("mine")
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "results")]) == 2
+    assert "holds no sweep" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_a_local_sweep_resumes_with_only_the_rest_and_the_same_report(tmp_path, capsys):
+    """An uninterrupted 4-cell sweep, and one stopped after two cells then run again: the
+    second run trains only the last two (the first two keep their timestamps), and the two
+    reports are the same; a cell that fails is recorded and the exit status counts it."""
+    spec_path = tmp_path / "sweep.toml"
+    spec_path.write_text(TINY)
+    assert main(["sweep", str(spec_path), "--out", str(tmp_path / "whole")]) == 0
+    assert main(["compare", str(tmp_path / "whole")]) == 0
+    whole = rows_without_timing(tmp_path / "whole" / "compare.csv")
+    assert len(whole) == 8 and {r["alpha"] for r in whole} == {"0.03", "0.05"}
+
+    spec, out, index = prepare(spec_path, tmp_path / "parts")
+    finished = []
+    run_local(spec, out, index, finished.append, stop=lambda: len(finished) >= 4)
+    first = json.loads((out / "sweep.json").read_text())["cells"]
+    assert [r["status"] for r in first.values()] == ["done", "done", "pending", "pending"]
+    spec, out, index = prepare(spec_path, out)
+    log: list[str] = []
+    assert run_local(spec, out, index, log.append, stop=lambda: False) == 0
+    assert (
+        sum("skipped" in line for line in log) == 2 and sum("running" in line for line in log) == 2
+    )
+    second = json.loads((out / "sweep.json").read_text())["cells"]
+    for name in list(first)[:2]:
+        assert second[name]["finished"] == first[name]["finished"]
+    assert main(["compare", str(out)]) == 0
+    assert rows_without_timing(out / "compare.csv") == whole
+
+    broken = tmp_path / "broken.toml"
+    broken.write_text(TINY.replace("[grid]\nalpha = [0.03, 0.05]", "[grid]\nalpha = [0.05]"))
+    capsys.readouterr()
+    (tmp_path / "fail").mkdir()
+    (tmp_path / "fail" / "sweep.toml").write_text(broken.read_text())
+    blocker = tmp_path / "fail" / "mountain-car-unaliased--alpha=0.05--seed=0"
+    blocker.write_text("a file where the cell's directory should be")
+    assert main(["sweep", str(broken), "--out", str(tmp_path / "fail")]) == 1
+    cells = json.loads((tmp_path / "fail" / "sweep.json").read_text())["cells"]
+    assert cells[blocker.name]["status"] == "failed" and cells[blocker.name]["error"]
+    assert cells["mountain-car-unaliased--alpha=0.05--seed=1"]["status"] == "done"
+    assert "1 of 2 cells done; 1 failed" in capsys.readouterr().out
+
+
+def test_compare_reads_plain_results_directories(tmp_path, capsys):
+    fast = ["--runs", "2", "--episodes", "10", "--eval-every", "5", "--eval-episodes", "2"]
+    for name, alpha in (("a", "0.03"), ("b", "0.1")):
+        out = str(tmp_path / name)
+        assert (
+            main(["run", "mountain-car-aliased", *fast, "--set", f"alpha={alpha}", "--out", out])
+            == 0
+        )
+    assert (
+        main(["compare", str(tmp_path / "a"), str(tmp_path / "b"), "--out", str(tmp_path / "c")])
+        == 0
+    )
+    rows = rows_without_timing(tmp_path / "c" / "compare.csv")
+    assert sorted((r["cell"], r["algo"]) for r in rows) == [
+        ("a", "offer"),
+        ("a", "pg"),
+        ("b", "offer"),
+        ("b", "pg"),
+    ]
+    penalties = [float(r["penalty_mean"]) for r in rows]
+    assert penalties == sorted(penalties)  # sorted within the task
+    summary = json.loads((tmp_path / "a" / "summary.json").read_text())
+    row = next(r for r in rows if r["cell"] == "a" and r["algo"] == "pg")
+    assert float(row["penalty_mean"]) == pytest.approx(summary["pg"]["penalty"]["mean"])
+    assert (tmp_path / "c" / "compare.png").stat().st_size > 10_000
+    assert main(["compare", str(tmp_path / "nothing")]) == 2
+    assert "holds neither results" in capsys.readouterr().err
+
+
+def test_the_index_keeps_finished_cells_across_runs(tmp_path):
+    spec = parse_spec({"tasks": ["x"], "grid": {"alpha": [0.1, 0.2]}})
+    index = Index(tmp_path, spec, "text")
+    name = spec.cells()[0].name
+    index.update(name, {"status": "done", "finished": 1.0})
+    again = Index(tmp_path, spec, "text")
+    assert again.done(name) and not again.done(spec.cells()[1].name)
