@@ -229,7 +229,8 @@ def cell_configs(spec: Spec, cell: Cell) -> list[Config]:
     from offer.loading import load_task
 
     task = load_task(cell.task)
-    return [task.defaults.replace(**spec.config, **cell.params, algo=a) for a in spec.algos]
+    fields = {**spec.config, **cell.params}  # an explicit cell's fields win over [config]
+    return [task.defaults.replace(**fields, algo=a) for a in spec.algos]
 
 
 def run_cell(
