@@ -11,6 +11,7 @@ from __future__ import annotations
 import csv
 import json
 import math
+import re
 from pathlib import Path
 from typing import Any
 
@@ -63,6 +64,12 @@ def rows_of(directories: list[str | Path]) -> list[dict[str, Any]]:
                         row[f"{key}_mean"], row[f"{key}_se"] = value["mean"], value["se"]
                 rows.append(row)
     return sorted(rows, key=lambda r: (r["task"], r["penalty_mean"]))
+
+
+def _short(cell: str, task: str) -> str:
+    """A cell's name without its task (the figure's titles name it)."""
+    prefix = re.sub(r"[^\w.-]+", "_", task) + "--"
+    return cell[len(prefix) :] if cell.startswith(prefix) else cell
 
 
 def _fmt(mean: float, se: float) -> str:
@@ -119,7 +126,7 @@ def plot(rows: list[dict[str, Any]], path: Path) -> Path:
     fig, axes = plt.subplots(len(tasks), 2, figsize=(14, height * len(tasks)), squeeze=False)
     for (ax_bar, ax_curve), task in zip(axes, tasks, strict=True):
         mine = [r for r in rows if r["task"] == task]
-        labels = [f"{r['cell']} [{r['algo']}]" for r in mine]
+        labels = [f"{_short(r['cell'], task)} [{r['algo']}]" for r in mine]
         y = np.arange(len(mine))
         ax_bar.errorbar(
             [r["penalty_mean"] for r in mine],
@@ -131,14 +138,20 @@ def plot(rows: list[dict[str, Any]], path: Path) -> Path:
         ax_bar.set_yticks(y, labels, fontsize=6)
         ax_bar.invert_yaxis()
         ax_bar.set(xlabel="final penalty, original MDP (mean ± s.e.)", title=f"{task}: cells")
+        positive = True
         for r in mine[:BEST_CURVES]:
             curves = load_results(r["path"])["curves"]
             sel = curves["algo"] == r["algo"]
             runs = np.unique(curves["run"][sel]).size
             penalty = curves["penalty"][sel].reshape(runs, -1)
             steps = curves["env_steps"][sel].reshape(runs, -1).mean(axis=0)
-            ax_curve.plot(steps, penalty.mean(axis=0), label=f"{r['cell']} [{r['algo']}]")
-        ax_curve.set_yscale("symlog", linthresh=1.0)
+            label = f"{_short(r['cell'], task)} [{r['algo']}]"
+            ax_curve.plot(steps, penalty.mean(axis=0), label=label)
+            positive &= bool(np.all(penalty > 0))
+        if positive:
+            ax_curve.set_yscale("log")  # labels its minor ticks when the range is < a decade
+        else:
+            ax_curve.set_yscale("symlog", linthresh=1.0)
         ax_curve.set(
             xlabel="environment steps (per run)",
             ylabel="penalty (mean over runs)",
