@@ -171,3 +171,15 @@ def test_the_index_keeps_finished_cells_across_runs(tmp_path):
     index.update(name, {"status": "done", "finished": 1.0})
     again = Index(tmp_path, spec, "text")
     assert again.done(name) and not again.done(spec.cells()[1].name)
+
+
+def test_the_ray_backend_without_ray_says_how_to_install_it(tmp_path, capsys, monkeypatch):
+    monkeypatch.setitem(__import__("sys").modules, "ray", None)  # as if not installed
+    spec = tmp_path / "sweep.toml"
+    spec.write_text(TINY)
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "out"), "--backend", "ray"]) == 2
+    err = capsys.readouterr().err
+    assert "pip install -e '.[ray]'" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "out").exists()
+    assert main(["sweep", str(spec), "--out", str(tmp_path / "out"), "--address", "auto"]) == 2
+    assert "--address is for --backend ray" in capsys.readouterr().err

@@ -429,6 +429,12 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     """Run a sweep; the exit status is the number of failed cells (at most 100)."""
     from offer.sweep import prepare, run_local
 
+    if args.backend == "ray":
+        from offer.sweep_ray import require_ray
+
+        require_ray()
+    elif args.address is not None:
+        raise UsageError("--address is for --backend ray")
     spec, out, index = prepare(args.spec, args.out)
     cells = spec.cells()
     print(
@@ -446,8 +452,6 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
 
         failed = run_ray(spec, out, index, log, args.address)
     else:
-        if args.address is not None:
-            raise UsageError("--address is for --backend ray")
         with StopOnSignals() as signals:
             failed = run_local(spec, out, index, log, signals.caught)
     print(f"sweep: {len(cells) - failed} of {len(cells)} cells done; {failed} failed ({out}/)")

@@ -23,6 +23,15 @@ from offer.sweep import Cell, Index, Spec, SweepError, failure, run_cell
 INSTALL = "--backend ray needs Ray, an optional extra: pip install -e '.[ray]'"
 
 
+def require_ray() -> Any:
+    """The ray module, or a SweepError that says how to install it."""
+    try:
+        import ray
+    except ImportError:
+        raise SweepError(INSTALL) from None
+    return ray
+
+
 def _cell_task(spec: Spec, cell: Cell, out: str) -> dict[str, Any]:
     """What a Ray worker runs: one cell, written to the shared output directory."""
     return run_cell(spec, cell, out)
@@ -32,10 +41,7 @@ def run_ray(
     spec: Spec, out: Path, index: Index, log: Callable[[str], None], address: str | None = None
 ) -> int:
     """Submit every unfinished cell as a Ray task (``num_cpus`` each); returns how many failed."""
-    try:
-        import ray
-    except ImportError:
-        raise SweepError(INSTALL) from None
+    ray = require_ray()
     with warnings.catch_warnings():  # Ray forks and execs its own processes, which JAX warns of
         warnings.filterwarnings("ignore", message="os.fork", category=RuntimeWarning)
         if address is None:
