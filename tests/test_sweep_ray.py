@@ -73,8 +73,9 @@ def test_a_started_ray_cluster_gives_the_local_numbers(local, tmp_path):
 
 
 def test_a_killed_worker_is_retried_to_the_same_numbers(local, tmp_path):
-    """The test-only hook kills the worker of one cell the first time it starts (os._exit):
-    Ray retries it (max_retries), the sweep completes, the cell's numbers are undisturbed."""
+    """The test-only hook kills the worker of one cell after its first chunk of episodes, the
+    first time it runs (os._exit): Ray retries it (max_retries), the sweep completes, and the
+    cell's numbers are those of the undisturbed local run."""
     marker = tmp_path / "killed"
     victim = CELLS[1]
     env = {"OFFER_SWEEP_TEST_FAULT": f"{victim}:{marker}"}

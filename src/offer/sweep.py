@@ -33,7 +33,7 @@ from offer.tasks import first_line
 INDEX = "sweep.json"
 SPEC_COPY = "sweep.toml"
 KEYS = {"tasks", "algos", "runs", "seeds", "grid", "config", "cells", "num_cpus", "max_retries"}
-FAULT_HOOK = "OFFER_SWEEP_TEST_FAULT"  # test-only: "<cell name>:<marker file>", see run_cell
+FAULT_HOOK = "OFFER_SWEEP_TEST_FAULT"  # test-only: see _with_fault_hook
 
 
 class SweepError(ValueError):
@@ -239,20 +239,12 @@ def run_cell(
     """Train one cell into ``out/<cell name>`` (resuming a stopped one); return its record.
     ``stop()`` (the local backend's signals) stops it after a chunk: ``Interrupted``.
 
-    Runs wherever it is called: in the driver (local backend) or in a Ray worker. The test-only
-    fault hook (``OFFER_SWEEP_TEST_FAULT``) kills this process the first time the named cell
-    starts, to test the Ray backend's retries.
+    Runs wherever it is called: in the driver (local backend) or in a Ray worker.
     """
     from offer.experiment import RECORD, train_and_save
     from offer.loading import load_task
 
     directory = Path(out) / cell.name
-    hook = os.environ.get(FAULT_HOOK, "")
-    if hook:
-        name, _, marker = hook.partition(":")
-        if name == cell.name and not Path(marker).exists():
-            Path(marker).write_text("killed once")
-            os._exit(1)
     started = time.time()
     task = load_task(cell.task)
     resume = (directory / RECORD).is_file() and not (directory / "summary.json").is_file()
@@ -265,7 +257,7 @@ def run_cell(
         force=True,
         spec=cell.task,
         resume=resume,
-        stop=stop,
+        stop=_with_fault_hook(cell, stop),
     )
     return {
         "status": "done",
@@ -274,6 +266,21 @@ def run_cell(
         "wall_s": time.time() - started,
         "resumed": resume,
     }
+
+
+def _with_fault_hook(cell: Cell, stop: Callable[[], bool] | None) -> Callable[[], bool]:
+    """``stop``, asked after every chunk; with the test-only ``OFFER_SWEEP_TEST_FAULT`` set to
+    "<cell name>:<marker file>" it kills this process after the named cell's first chunk, once
+    (the marker records it), to test the Ray backend's retries of a worker lost mid-cell."""
+    name, _, marker = os.environ.get(FAULT_HOOK, "").partition(":")
+
+    def check() -> bool:
+        if name == cell.name and marker and not Path(marker).exists():
+            Path(marker).write_text("killed once")
+            os._exit(1)
+        return stop() if stop is not None else False
+
+    return check
 
 
 def failure(err: BaseException, started: float) -> dict[str, Any]:
