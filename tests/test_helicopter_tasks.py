@@ -39,13 +39,16 @@ def test_the_baseline_gains_are_the_competitions_controller():
 def test_the_policy_starts_at_the_baseline_controller(gust_task):
     task = gust_task
     theta = task.policy.init(jax.random.PRNGKey(0))
-    state = task.env.reset(jax.random.PRNGKey(1), jnp.asarray([0.3, -0.2, 0.0]))
-    for t in range(20):  # along a trajectory, away from the all-zero start
+
+    def body(state, t):  # along a trajectory, away from the all-zero start
         obs = task.env.observation(state)
-        idx, val = task.features(obs)
-        _, mean = task.policy.act(theta, idx, val, jnp.zeros(4))
-        np.testing.assert_allclose(mean, baseline_controller(obs), atol=1e-6)
+        _, mean = task.policy.act(theta, *task.features(obs), jnp.zeros(4))
         state, _, _ = task.env.step(jax.random.PRNGKey(t), state, mean)
+        return state, (obs, mean)
+
+    state = task.env.reset(jax.random.PRNGKey(1), jnp.asarray([0.3, -0.2, 0.0]))
+    obs, mean = jax.jit(lambda s: jax.lax.scan(body, s, jnp.arange(20))[1])(state)
+    np.testing.assert_allclose(mean, jax.vmap(baseline_controller)(obs), atol=1e-6)
     assert float(jnp.abs(obs).max()) > 0.01
 
 
@@ -258,6 +261,7 @@ def test_crashes_are_counted_per_stratum(gust_task):
     np.testing.assert_allclose(result.combined, result.cost @ task.envvars.stratum_p(), rtol=1e-5)
 
 
+@pytest.mark.slow
 def test_a_traced_episode_follows_the_environment(gust_task, tmp_path):
     from offer.helicopter_study import plot_episodes, trace_episode
 

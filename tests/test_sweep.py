@@ -135,6 +135,7 @@ def test_a_local_sweep_resumes_with_only_the_rest_and_the_same_report(tmp_path, 
     assert "1 of 2 cells done; 1 failed" in capsys.readouterr().out
 
 
+@pytest.mark.slow
 def test_compare_reads_plain_results_directories(tmp_path, capsys):
     fast = ["--runs", "2", "--episodes", "10", "--eval-every", "5", "--eval-episodes", "2"]
     for name, alpha in (("a", "0.03"), ("b", "0.1")):
