@@ -626,3 +626,7 @@ def test_an_uncontrolled_variable_is_always_drawn_from_p():
     np.testing.assert_allclose(w, np.where(z[:, 2] > 0.5, 0.01 / 0.5, 0.99 / 0.5), rtol=1e-5)
     assert ev.grad_log_f(psi, jnp.asarray(z[0])).shape == (1,)
     assert ev.describe()["variables"]["wind"]["uncontrolled"] is True
+    flagged = Product(gust=Uncontrolled(Bernoulli(0.01, ("calm", "gust")))).with_p(gust=0.05)
+    member = flagged.members["gust"]
+    assert isinstance(member, Uncontrolled) and member.variable.p == 0.05
+    assert member.variable.labels == ("calm", "gust")

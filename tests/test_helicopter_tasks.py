@@ -52,6 +52,14 @@ def test_the_policy_starts_at_the_baseline_controller(gust_task):
     assert float(jnp.abs(obs).max()) > 0.01
 
 
+def test_a_gust_without_its_flag_in_z_is_refused(gust_task):
+    from offer.envvars import Normal, Product
+    from offer.tasks import TaskError
+
+    with pytest.raises(TaskError, match="needs z of 3 entries"):
+        dataclasses.replace(gust_task, envvars=Product(wind=Normal(0.0, 0.2, shape=(2,))))
+
+
 def test_a_bad_initial_theta_is_refused():
     with pytest.raises(ValueError, match=r"initial must have shape \(dim, n_actions\) = \(13, 4\)"):
         LinearGaussian(13, 4, sigma=0.1, initial=((0.0,) * 4,) * 12)
@@ -88,11 +96,10 @@ def test_the_gust_is_drawn_per_episode_and_absent_without_its_flag(gust_task):
     hover = offer.make("helicopter-hover")
     z = jnp.asarray([0.2, -0.1, 0.0])
 
-    def costs(env, z):
-        theta = hover.policy.init(None)
-        return rollout(jax.random.PRNGKey(3), dataclasses.replace(hover, env=env), theta, z).penalty
+    def costs(task, z):
+        return rollout(jax.random.PRNGKey(3), task, task.policy.init(None), z).penalty
 
-    np.testing.assert_allclose(costs(env, z), costs(hover.env, z[:2]), rtol=1e-5)
+    np.testing.assert_allclose(costs(gust_task, z), costs(hover, z[:2]), rtol=1e-5)
 
 
 def test_noise_off_is_deterministic_and_noise_on_is_not():

@@ -8,7 +8,7 @@ import json
 import pytest
 
 from offer.cli import main
-from offer.sweep import Index, parse_spec, prepare, run_local
+from offer.sweep import Index, SweepStopped, parse_spec, prepare, run_local
 
 TINY = """
 tasks = ["mountain-car-unaliased"]
@@ -50,6 +50,10 @@ def rows_without_timing(path):
         ('tasks = ["no-such-task"]', "task 'no-such-task': unknown task"),
         ("tasks = []", "tasks must be a non-empty list"),
         ('tasks = ["robot-arm"', "is not valid TOML"),
+        (
+            'tasks = ["robot-arm"]\n[config]\nq_min = 0.3\n[grid]\nproposal_init = [0.2, 0.6]',
+            "proposal_init must be a probability in [q_min, 1 - q_min]",
+        ),
     ],
 )
 def test_a_bad_spec_gets_one_line_and_exit_2(tmp_path, capsys, text, message):
@@ -76,6 +80,8 @@ def test_the_grid_is_a_cartesian_product_named_from_its_parameters():
     assert {c.name for c in cells if c.params.get("critic")} == {
         f"{t}--alpha=0.5--critic=ac--seed={s}" for t in "ab" for s in range(3)
     }
+    files = parse_spec({"tasks": ["exp/v1/tasks.py:make", "exp/v2/tasks.py:make"]}).cells()
+    assert len({c.name for c in files}) == 2 and files[0].name.startswith("tasks.make-")
 
 
 def test_another_sweeps_directory_is_refused(tmp_path, capsys):
@@ -106,7 +112,8 @@ def test_a_local_sweep_resumes_with_only_the_rest_and_the_same_report(tmp_path, 
 
     spec, out, index = prepare(spec_path, tmp_path / "parts")
     finished = []
-    run_local(spec, out, index, finished.append, stop=lambda: len(finished) >= 4)
+    with pytest.raises(SweepStopped, match="after 2 of 4 cells"):
+        run_local(spec, out, index, finished.append, stop=lambda: len(finished) >= 4)
     first = json.loads((out / "sweep.json").read_text())["cells"]
     assert [r["status"] for r in first.values()] == ["done", "done", "pending", "pending"]
     spec, out, index = prepare(spec_path, out)
@@ -128,7 +135,7 @@ def test_a_local_sweep_resumes_with_only_the_rest_and_the_same_report(tmp_path, 
     (tmp_path / "fail" / "sweep.toml").write_text(broken.read_text())
     blocker = tmp_path / "fail" / "mountain-car-unaliased--alpha=0.05--seed=0"
     blocker.write_text("a file where the cell's directory should be")
-    assert main(["sweep", str(broken), "--out", str(tmp_path / "fail")]) == 1
+    assert main(["sweep", str(broken), "--out", str(tmp_path / "fail")]) == 11  # 10 + 1 failed
     cells = json.loads((tmp_path / "fail" / "sweep.json").read_text())["cells"]
     assert cells[blocker.name]["status"] == "failed" and cells[blocker.name]["error"]
     assert cells["mountain-car-unaliased--alpha=0.05--seed=1"]["status"] == "done"
@@ -172,6 +179,16 @@ def test_the_index_keeps_finished_cells_across_runs(tmp_path):
     index.update(name, {"status": "done", "finished": 1.0})
     again = Index(tmp_path, spec, "text")
     assert again.done(name) and not again.done(spec.cells()[1].name)
+    other = spec.cells()[1].name
+    again.update(other, {"status": "failed", "error": "E: boom"})
+    again.update(other, {"status": "done", "finished": 2.0})
+    assert again.data["cells"][other] == {
+        "task": "x",
+        "seed": 0,
+        "params": {"alpha": 0.2},
+        "status": "done",
+        "finished": 2.0,
+    }
 
 
 def test_the_ray_backend_without_ray_says_how_to_install_it(tmp_path, capsys, monkeypatch):

@@ -25,6 +25,7 @@ from offer.experiment import (
 from offer.loading import load_task
 from offer.plots import plot_results
 from offer.primary import resolve_curvature
+from offer.sweep import SweepStopped
 from offer.tasks import Task, TaskError, make, mlp_fields, registered, tasks, with_mlp, with_policy
 
 DEMO = {"task": "mountain-car-unaliased", "runs": 48, "episodes": 3000, "eval_every": 250}
@@ -86,7 +87,7 @@ class StopOnSignals:
     def __exit__(self, exc_type: Any, exc: Any, tb: Any) -> None:
         for s, handler in self.previous.items():
             signal.signal(s, handler)
-        if isinstance(exc, Interrupted):
+        if isinstance(exc, Interrupted | SweepStopped):
             exc.signal = self.signal
 
 
@@ -425,8 +426,11 @@ def _cmd_bench(args: argparse.Namespace) -> None:
         print(f"wrote {args.out}")
 
 
+SWEEP_FAILED = 10  # exit status 10 + the number of failed cells (2 is bad input, 130 a stop)
+
+
 def _cmd_sweep(args: argparse.Namespace) -> int:
-    """Run a sweep; the exit status is the number of failed cells (at most 100)."""
+    """Run a sweep; the exit status is 0, or 10 + the number of failed cells (at most 110)."""
     from offer.sweep import prepare, run_local
 
     if args.backend == "ray":
@@ -455,7 +459,7 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         with StopOnSignals() as signals:
             failed = run_local(spec, out, index, log, signals.caught)
     print(f"sweep: {len(cells) - failed} of {len(cells)} cells done; {failed} failed ({out}/)")
-    return min(failed, 100)
+    return SWEEP_FAILED + min(failed, 100) if failed else 0
 
 
 def _cmd_compare(args: argparse.Namespace) -> None:
@@ -597,7 +601,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         args = build_parser().parse_args(argv)
         status = args.func(args)
-    except Interrupted as stopped:
+    except (Interrupted, SweepStopped) as stopped:
         print(f"offer: {stopped}", file=sys.stderr)
         return 128 + (getattr(stopped, "signal", None) or signal.SIGINT)
     except (UsageError, ConfigError, OSError, NonFiniteError, ValueError) as err:

@@ -56,6 +56,8 @@ def rows_of(directories: list[str | Path]) -> list[dict[str, Any]]:
                     "runs": s["runs"],
                     "params": {k: v for k, v in params.items() if k != "seed"},
                     "seed": params.get("seed"),
+                    "episodes": s["episodes"],  # below the config's: a stopped run
+                    "episodes_planned": max(c["episodes"] for c in config["configs"]),
                     "env_steps": s["env_steps"]["mean"],
                     "wall_s": config.get("wall_time_s", {}).get(algo, math.nan),
                 }
@@ -87,13 +89,16 @@ def table(rows: list[dict[str, Any]]) -> str:
             if k.startswith("penalty_") and k.endswith("_mean") and k != "penalty_mean"
         ]
         qs = [k[:-5] for k in mine[0] if k.startswith("q_") and k.endswith("_mean")]
-        head = ["cell", "algo", "penalty", *strata, *qs, "env steps / run", "wall s"]
+        head = ["cell", "algo", "penalty", *strata, *qs, "episodes", "env steps / run", "wall s"]
         lines += [f"## {task}", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
         for r in mine:
             cells = [r["cell"], r["algo"], _fmt(r["penalty_mean"], r["penalty_se"])]
             cells += [_fmt(r[f"penalty_{s}_mean"], r[f"penalty_{s}_se"]) for s in strata]
             cells += [f"{r[f'{q}_mean']:.3g}" for q in qs]
-            cells += [f"{r['env_steps']:,.0f}", f"{r['wall_s']:.1f}"]
+            done = f"{r['episodes']:,}"
+            if r["episodes"] < r["episodes_planned"]:
+                done += f" of {r['episodes_planned']:,} (stopped)"
+            cells += [done, f"{r['env_steps']:,.0f}", f"{r['wall_s']:.1f}"]
             lines.append("| " + " | ".join(cells) + " |")
         lines.append("")
     return "\n".join(lines)

@@ -67,7 +67,8 @@ def trace_episode(task: Task, theta: Any, z: jax.Array, key: jax.Array) -> dict[
         idx, val = features(env.observation(state))
         _, mean = policy.act(theta, idx, val, zero_noise)
         new, _, _ = env.step(jax.random.fold_in(key, t), state, mean)
-        gust = jnp.linalg.norm(gust_at(new.gust, duration, 0.1 * t.astype(new.gust.dtype)))
+        tau = 0.1 * (t + 1).astype(new.gust.dtype)  # the time of the state plotted
+        gust = jnp.linalg.norm(gust_at(new.gust, duration, tau))
         return new, (new.position, euler_degrees(new.quat), gust)
 
     start = env.reset(jax.random.fold_in(key, 1), z)
@@ -104,8 +105,8 @@ def plot_episodes(traces: dict[str, dict[str, np.ndarray]], path: Path, title: s
                 if tr["crashed"]:
                     ax.plot(tr["time"][-1], tr[key][-1, col], "x", color=colour, markersize=9)
             gust_ax = ax.twinx()
-            first = next(iter(traces.values()))
-            gust_ax.fill_between(first["time"], first["gust"], color="tab:red", alpha=0.12)
+            longest = max(traces.values(), key=lambda tr: len(tr["time"]))
+            gust_ax.fill_between(longest["time"], longest["gust"], color="tab:red", alpha=0.12)
             gust_ax.set_yticks([])
             ax.set_ylabel(names[row][col])
             if row == 1:

@@ -15,6 +15,7 @@ another in this process) and ``ray`` (``sweep_ray.py``), which give the same num
 
 from __future__ import annotations
 
+import hashlib
 import itertools
 import json
 import os
@@ -40,6 +41,15 @@ class SweepError(ValueError):
     """A sweep spec that cannot be run; the message names the problem (exit status 2)."""
 
 
+class SweepStopped(Exception):
+    """A stop signal arrived between two cells: the finished ones are kept."""
+
+    def __init__(self, out: Path, done: int, total: int) -> None:
+        super().__init__(
+            f"stopped the sweep after {done} of {total} cells; run the same command to go on"
+        )
+
+
 @dataclass(frozen=True)
 class Cell:
     """One point of the sweep: a task, a seed and the Config fields it sets."""
@@ -50,8 +60,13 @@ class Cell:
 
     @property
     def name(self) -> str:
-        """The cell's directory name: task, parameters and seed."""
-        task = re.sub(r"[^\w.-]+", "_", Path(self.task).name if ":" in self.task else self.task)
+        """The cell's directory name: task, parameters and seed (a task given as a file or
+        module gets a short hash of its spec, so that two files' ``make`` stay apart)."""
+        task = self.task
+        if ":" in task:
+            digest = hashlib.sha1(task.encode()).hexdigest()[:6]
+            task = f"{Path(task.rpartition(':')[0]).stem}.{task.rpartition(':')[2]}-{digest}"
+        task = re.sub(r"[^\w.-]+", "_", task)
         parts = [task] + [f"{k}={_text(v)}" for k, v in sorted(self.params.items())]
         return re.sub(r"[^\w.=,+-]+", "_", "--".join(parts + [f"seed={self.seed}"]))
 
@@ -199,7 +214,10 @@ def parse_spec(spec: dict[str, Any], check_task: Callable[[str], None] | None = 
     )
     names_seen = [c.name for c in result.cells()]
     if len(set(names_seen)) != len(names_seen):
-        raise SweepError("two cells have the same parameters (an explicit cell repeats the grid?)")
+        twice = sorted({n for n in names_seen if names_seen.count(n) > 1})
+        raise SweepError(
+            f"two cells would be the same: {twice[0]} (a [[cells]] entry repeats the grid?)"
+        )
     return result
 
 
@@ -221,7 +239,13 @@ def load_spec(path: str | Path) -> Spec:
         except Exception as err:  # noqa: BLE001 - any failure to build it is reported
             raise SweepError(f"task {name!r}: {str(err).splitlines()[0]}") from None
 
-    return parse_spec(spec, check_task)
+    result = parse_spec(spec, check_task)
+    for cell in result.cells():  # the fields together, on each task's defaults
+        try:
+            cell_configs(result, cell)
+        except ConfigError as err:
+            raise SweepError(f"cell {cell.name}: {err}") from None
+    return result
 
 
 def cell_configs(spec: Spec, cell: Cell) -> list[Config]:
@@ -247,7 +271,7 @@ def run_cell(
     directory = Path(out) / cell.name
     started = time.time()
     task = load_task(cell.task)
-    resume = (directory / RECORD).is_file() and not (directory / "summary.json").is_file()
+    resume = (directory / RECORD).is_file()  # finished algorithms are reused, not retrained
     train_and_save(
         task,
         cell_configs(spec, cell),
@@ -328,8 +352,9 @@ class Index:
         return self.data["cells"][name].get("status") == "done"
 
     def update(self, name: str, record: dict[str, Any]) -> None:
-        """Record a cell's outcome."""
-        self.data["cells"][name].update(record)
+        """Record a cell's outcome (in place of any earlier one)."""
+        cell = self.data["cells"][name]
+        self.data["cells"][name] = {k: cell[k] for k in ("task", "seed", "params")} | record
         self.write()
 
     def write(self) -> None:
@@ -371,7 +396,7 @@ def run_local(
             log(f"[{i}/{len(cells)}] {cell.name}: done before, skipped")
             continue
         if stop():
-            break
+            raise SweepStopped(out, i - 1, len(cells))
         started = time.time()
         log(f"[{i}/{len(cells)}] {cell.name}: running")
         try:

@@ -49,6 +49,12 @@ def run_ray(
         else:
             ray.init(address=address, log_to_driver=False, configure_logging=False)
     try:
+        cpus = ray.cluster_resources().get("CPU", 0.0)
+        if spec.num_cpus > cpus:
+            raise SweepError(
+                f"num_cpus = {spec.num_cpus:g} per cell, but the Ray cluster has {cpus:g} CPUs: "
+                "no cell could ever start"
+            )
         remote = ray.remote(num_cpus=spec.num_cpus, max_retries=spec.max_retries)(_cell_task)
         cells = spec.cells()
         pending, failed = {}, 0

@@ -240,6 +240,11 @@ class Helicopter:
 
     def reset(self, key: jax.Array, z: jax.Array) -> HelicopterState:
         """At rest at the origin, level, no noise yet, with z's wind (and gust, drawn here)."""
+        if self.gust is not None and z.shape[0] <= self.n_wind:
+            raise ValueError(
+                f"a helicopter with a gust needs z of {self.n_wind + 1} entries (the wind's "
+                f"{self.n_wind}, then the gust's flag), got {z.shape[0]}"
+            )
         dtype = jnp.zeros(()).dtype  # JAX's default float: float64 under x64
         wind = jnp.asarray(z[: self.n_wind], dtype)
         waves = waves_2008(wind) if self.params.version == "ghh08" else waves_2009(wind)

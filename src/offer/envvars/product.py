@@ -192,20 +192,25 @@ class Product:
         }
 
     def with_p(self, **p: float) -> Product:
-        """The same variables with some flags' true probabilities replaced."""
+        """The same variables with some flags' true probabilities replaced (an uncontrolled
+        flag stays uncontrolled)."""
         unknown = set(p) - set(self.members)
         if unknown:
             raise ValueError(
                 f"unknown environment variable(s) {sorted(unknown)}; known: {list(self.members)}"
             )
+        from offer.envvars.uncontrolled import Uncontrolled
+
         members = dict(self.members)
         for name, prob in p.items():
             member = members[name]
-            if not isinstance(member, Bernoulli):
+            inner = member.variable if isinstance(member, Uncontrolled) else member
+            if not isinstance(inner, Bernoulli):
                 raise ValueError(
                     f"{name!r} is a {type(member).__name__} variable, not a flag with a probability"
                 )
-            members[name] = Bernoulli(prob, member.labels)
+            flag = Bernoulli(prob, inner.labels)
+            members[name] = Uncontrolled(flag) if isinstance(member, Uncontrolled) else flag
         return Product(**members)
 
     # --- strata for evaluation and for the baseline -------------------------------------------
