@@ -128,6 +128,29 @@ def test_a_local_sweep_resumes_with_only_the_rest_and_the_same_report(tmp_path, 
     assert main(["compare", str(out)]) == 0
     assert rows_without_timing(out / "compare.csv") == whole
 
+    # stopped inside the first cell (after its first chunk): that cell resumes from its
+    # checkpoint and the report is the uninterrupted one's
+    from offer.experiment import Interrupted
+
+    spec, out, index = prepare(spec_path, tmp_path / "mid")
+    calls: list[int] = []
+
+    def stop_mid() -> bool:  # asked before the cell, then after each chunk
+        calls.append(1)
+        return len(calls) >= 2
+
+    with pytest.raises(Interrupted):
+        run_local(spec, out, index, log.append, stop_mid)
+    first_cell = spec.cells()[0].name
+    assert json.loads((out / "sweep.json").read_text())["cells"][first_cell]["status"] == (
+        "interrupted"
+    )
+    spec, out, index = prepare(spec_path, out)
+    assert run_local(spec, out, index, log.append, stop=lambda: False) == 0
+    assert json.loads((out / "sweep.json").read_text())["cells"][first_cell]["resumed"] is True
+    assert main(["compare", str(out)]) == 0
+    assert rows_without_timing(out / "compare.csv") == whole
+
     broken = tmp_path / "broken.toml"
     broken.write_text(TINY.replace("[grid]\nalpha = [0.03, 0.05]", "[grid]\nalpha = [0.05]"))
     capsys.readouterr()
