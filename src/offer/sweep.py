@@ -44,7 +44,7 @@ class SweepError(ValueError):
 class SweepStopped(Exception):
     """A stop signal arrived between two cells: the finished ones are kept."""
 
-    def __init__(self, out: Path, done: int, total: int) -> None:
+    def __init__(self, done: int, total: int) -> None:
         super().__init__(
             f"stopped the sweep after {done} of {total} cells; run the same command to go on"
         )
@@ -324,27 +324,13 @@ class Index:
     def __init__(self, out: Path, spec: Spec, spec_text: str) -> None:
         self.path = out / INDEX
         old = json.loads(self.path.read_text()) if self.path.is_file() else {}
-        cells = old.get("cells", {})
-        self.data = {
-            "spec": spec_text,
-            "cells": {
-                c.name: {
-                    "task": c.task,
-                    "seed": c.seed,
-                    "params": c.params,
-                    **{
-                        k: v
-                        for k, v in cells.get(c.name, {}).items()
-                        if k not in ("task", "seed", "params")
-                    },
-                }
-                for c in spec.cells()
-            },
-        }
-        self.data["cells"] = {
-            n: r if r.get("status") == "done" else {**r, "status": r.get("status", "pending")}
-            for n, r in self.data["cells"].items()
-        }
+        old_cells = old.get("cells", {})
+        identity = ("task", "seed", "params")
+        self.data = {"spec": spec_text, "cells": {}}
+        for c in spec.cells():  # a cell's earlier outcome is kept; a new cell is pending
+            earlier = {k: v for k, v in old_cells.get(c.name, {}).items() if k not in identity}
+            record = {"task": c.task, "seed": c.seed, "params": c.params}
+            self.data["cells"][c.name] = record | {"status": "pending"} | earlier
         self.write()
 
     def done(self, name: str) -> bool:
@@ -396,7 +382,7 @@ def run_local(
             log(f"[{i}/{len(cells)}] {cell.name}: done before, skipped")
             continue
         if stop():
-            raise SweepStopped(out, i - 1, len(cells))
+            raise SweepStopped(i - 1, len(cells))
         started = time.time()
         log(f"[{i}/{len(cells)}] {cell.name}: running")
         try:
