@@ -47,4 +47,5 @@ def curves_point(curves, i):
         curves.penalty_strata[:, i],
         curves.eval_se[:, i],
         curves.q[:, i],
+        curves.fstar[:, i],
     )

@@ -1,5 +1,6 @@
 """The robot arm: forward kinematics, wall collisions, step limits, and the rare event's weight."""
 
+import dataclasses
 import math
 
 import jax
@@ -86,3 +87,40 @@ def test_rare_event_dominates_for_a_policy_trained_on_far_walls_only():
     far, near = curves.penalty_strata[:, -1, 0], curves.penalty_strata[:, -1, 1]
     assert far.mean() < 20  # it learned to reach the target
     assert 0.02 * near.mean() > 2 * 0.98 * far.mean()  # and the rare event dominates
+
+
+def test_a_near_miss_costs_in_proportion_to_the_gap_and_only_with_near_miss_set():
+    """The graded penalty (issue 12's ablation b): the straight arm's tip at x = 1.5 with a wall
+    at 1.65 is 0.15 inside a margin of 0.3, so it pays half of ``near_miss`` on top of the
+    distance; beyond the margin, or with near_miss = 0 (the paper's task), nothing is added."""
+    faithful = RobotArmParams(start=(0.0, 0.0, 0.0))
+    graded = RobotArmParams(**{**faithful.__dict__, "near_miss": 20.0})
+    still = jnp.zeros(3)
+
+    def penalty(params, wall):
+        env = RobotArm(params, wall_from="position")
+        _, cost, _ = env.step(jax.random.PRNGKey(0), env.reset(None, jnp.asarray([wall])), still)
+        return float(cost)
+
+    distance = float(np.hypot(1.5 - 0.9, 0.4))
+    assert penalty(faithful, 1.65) == pytest.approx(distance, abs=1e-6)
+    assert penalty(graded, 1.65) == pytest.approx(distance + 10.0, abs=1e-4)
+    assert penalty(graded, 1.9) == pytest.approx(distance, abs=1e-6)  # 0.4 away: outside
+    assert penalty(graded, 1.5) == 2000.0  # touching is still a hit
+
+
+def test_separate_features_share_nothing_between_far_and_near():
+    """ModulatedTileCoding(shared=False): a far wall's episode uses only the first part's
+    features and a near wall's only the second's; shared=True uses the first in both."""
+    task = offer.make("robot-arm")
+    separate = dataclasses.replace(task.features, shared=False)
+    q = jnp.asarray([-1.0, 0.3, 0.2])
+    half = task.features.tiling.dim
+    for wall, active in ((3.0, "first"), (1.2, "second")):
+        idx, val = separate(jnp.concatenate([q, jnp.asarray([wall])]))
+        first = np.asarray(val)[np.asarray(idx) < half]
+        second = np.asarray(val)[np.asarray(idx) >= half]
+        assert np.all((first > 0) if active == "first" else (first == 0))
+        assert np.all((second > 0) if active == "second" else (second == 0))
+    idx, val = task.features(jnp.concatenate([q, jnp.asarray([1.2])]))
+    assert np.all(np.asarray(val) > 0)  # shared: both parts active near the wall

@@ -11,8 +11,15 @@ import numpy as np
 import optax
 import pytest
 
-from offer.envvars import Bernoulli, Product, importance_weight
-from offer.secondary import secondary_optimisation, trace_cov_grad
+from offer.envvars import Bernoulli, Categorical, Normal, Product, importance_weight
+from offer.secondary import (
+    grad_norms_close,
+    grad_norms_init,
+    grad_norms_update,
+    implied_proposal,
+    secondary_optimisation,
+    trace_cov_grad,
+)
 
 EV = Product(rare=Bernoulli(0.01))
 SEEDS = 32
@@ -56,3 +63,71 @@ def test_initialising_at_p_collapses_the_proposal():
     assert np.median(q_at_p[:, 50]) < 0.005  # halved within 50 updates
     assert (q_at_p[:, 100:] < 0.01).mean() > 0.8  # and mostly stays below p
     assert (q_half[:, 100:] > 0.5).mean() > 0.95  # started at 0.5 it heads for f* ~ 0.91
+
+
+# --- the online estimate of the implied optimal proposal f* (secondary.GradNorms) -------------
+
+WIND = Normal(0.0, 1.0)
+PSI_WIND = jnp.asarray([0.5, np.log(1.3)], jnp.float32)  # a proposal N(0.5, 1.3^2) for it
+
+
+def _online_fstar(ev, psi, scale, key, episodes):
+    """f* from the online estimate over ``episodes`` draws z ~ f_psi with g ~ N(0, s_d^2 I_4),
+    s_d = scale[d] for d the discrete value: what ``train.learn`` accumulates per chunk."""
+    k_z, k_g = jax.random.split(key)
+    z = jax.vmap(lambda k: ev.sample_f(k, psi))(jax.random.split(k_z, episodes))
+    d = jax.vmap(ev.discrete_index)(z)
+    g = scale[d][:, None] * jax.random.normal(k_g, (episodes, 4))
+    log_w = jax.vmap(ev.log_p)(z) - jax.vmap(ev.log_f, (None, 0))(psi, z)
+    stats = grad_norms_update(
+        grad_norms_init(ev.n_discrete), ev, psi, z, log_w, jnp.sum(g**2, axis=1)
+    )
+    return implied_proposal(ev, grad_norms_close(stats).log_mean)
+
+
+@pytest.mark.parametrize(
+    "ev, psi_flag, scale, closed_form",
+    [
+        # a flag, p = 0.01, E||g||^2 | rare = 100^2 E||g||^2 | normal: f* = p r / (p r + 1 - p)
+        (
+            Product(rare=Bernoulli(0.01), wind=WIND),
+            [0.0],
+            [1.0, 100.0],
+            [0.01 * 100 / (0.01 * 100 + 0.99)],
+        ),
+        # a categorical (0.9, 0.09, 0.01) with scales (1, 10, 100): f* proportional to p s
+        (
+            Product(kind=Categorical((0.9, 0.09, 0.01)), wind=WIND),
+            [0.0, 0.0, 0.0],
+            [1.0, 10.0, 100.0],
+            list(np.array([0.9, 0.9, 1.0]) / 2.8),
+        ),
+    ],
+)
+def test_online_fstar_estimate_converges_to_the_closed_form(ev, psi_flag, scale, closed_form):
+    """The estimate divides out the discrete part of the weight but keeps the continuous one:
+    with the wind drawn from its own proposal, E_f[w_wind^2] is a common factor of every A_d, so
+    f* is the closed form; keeping the whole weight w (or none) would move it."""
+    psi = jnp.concatenate([jnp.asarray(psi_flag, jnp.float32), PSI_WIND])
+    keys = jax.random.split(jax.random.PRNGKey(3), SEEDS)
+    run = jax.jit(jax.vmap(lambda k: _online_fstar(ev, psi, jnp.asarray(scale), k, 20_000)))
+    fstar = np.asarray(run(keys))
+    mean, se = fstar.mean(axis=0), fstar.std(axis=0, ddof=1) / np.sqrt(SEEDS)
+    assert np.all(np.abs(mean - closed_form) < 4 * se + 1e-6), (mean, closed_form, se)
+    assert np.all(se < 0.02), se  # the test has power: a wrong weight moves f* by more
+
+
+def test_training_reports_the_implied_proposal_where_there_are_discrete_variables():
+    """curves' fstar has a column per discrete report name (none for a Normal wall), NaN at the
+    initial evaluation (nothing seen) and a distribution after a chunk."""
+    import offer
+
+    config = offer.Config(episodes=40, eval_every=20, eval_episodes=2)
+    four = offer.make("mountain-car-4feature")
+    assert four.envvars.fstar_names() == ("trigger_a", "trigger_b", "slippery", "jittery")
+    arm = offer.train(offer.make("robot-arm"), config, runs=2)
+    assert arm.fstar.shape == (2, 3, 1)
+    assert np.all(np.isnan(arm.fstar[:, 0])) and np.all(
+        (arm.fstar[:, 1:] > 0) & (arm.fstar[:, 1:] < 1)
+    )
+    assert offer.train(offer.make("robot-arm-continuous"), config, runs=2).fstar.shape == (2, 3, 0)

@@ -214,7 +214,10 @@ class CheckpointStore:
 
 
 def evaluate_saved(
-    out: str | Path, p: dict[str, float] | None = None, episodes: int | None = None
+    out: str | Path,
+    p: dict[str, float] | None = None,
+    episodes: int | None = None,
+    task: Any | None = None,
 ) -> dict[str, Any]:
     """Evaluate every algorithm's saved final policies under the run's own true p (or under other
     true probabilities ``p``): per algorithm, the combined and per-stratum penalties (mean and s.e.
@@ -222,12 +225,14 @@ def evaluate_saved(
 
     The keys are those of the run's own last evaluation, so with the run's p and episodes this
     reproduces it exactly; under another p the same episodes are combined with the new p.
+    ``task`` evaluates the policies on another task with the same policy and variables (say, the
+    faithful penalty of a task whose penalty was changed for training).
     """
     from offer.evaluate import combine_strata, combined_se, evaluate_strata
 
     out = Path(out)
     record = json.loads((out / "config.json").read_text())
-    task = task_of(out)
+    task = task_of(out) if task is None else task
     task = task.with_p(**p) if p else task
     table: dict[str, Any] = {"p": p or {}, "algos": {}}
     for config in record["configs"]:

@@ -65,13 +65,16 @@ class ModulatedTileCoding:
     The copy's features have value ``m = clip((mod_high - obs[mod_index]) / (mod_high -
     mod_low), 0, 1)``: 0 when that input is at ``mod_high`` (a far wall), 1 at ``mod_low`` (a
     near one). Parameters of the shared part are used in every episode, so what is learned far
-    from the wall carries over to near-wall episodes, and the copy learns the correction.
+    from the wall carries over to near-wall episodes, and the copy learns the correction. With
+    ``shared=False`` the first part's values scale with 1 - m instead: at a far wall (m = 0) and a
+    near one (m = 1) the two parts are separate policies that share nothing.
     """
 
     tiling: TileCoding
     mod_index: int
     mod_low: float
     mod_high: float
+    shared: bool = True
 
     @property
     def dim(self) -> int:
@@ -82,7 +85,8 @@ class ModulatedTileCoding:
         """Indices and values of the shared tiles and of their modulated copy."""
         idx, val = self.tiling(obs)
         m = jnp.clip((self.mod_high - obs[self.mod_index]) / (self.mod_high - self.mod_low), 0, 1)
-        return jnp.concatenate([idx, idx + self.tiling.dim]), jnp.concatenate([val, m * val])
+        first = val if self.shared else (1 - m) * val
+        return jnp.concatenate([idx, idx + self.tiling.dim]), jnp.concatenate([first, m * val])
 
 
 MAX_TILES = 1_000_000

@@ -32,6 +32,37 @@ def _by_run(curves: dict[str, np.ndarray], algo: str, column: str) -> np.ndarray
     return curves[column][sel].reshape(runs, -1)
 
 
+def _plot_final_runs(
+    ax: plt.Axes, curves: dict[str, np.ndarray], algos: list[str], strata: list[str]
+) -> None:
+    """A strip plot of every run's final penalty, combined and per stratum (if few), per
+    algorithm, with each group's median as a bar: how the mean over runs arises."""
+    columns = ["penalty"] + (
+        [f"penalty_{s}" for s in strata] if len(strata) <= MAX_STRATA_LINES else []
+    )
+    jitter = np.random.default_rng(0)
+    width = 0.8 / len(algos)
+    for a, algo in enumerate(algos):
+        for i, column in enumerate(columns):
+            final = _by_run(curves, algo, column)[:, -1]
+            x = i - 0.4 + (a + 0.5) * width
+            ax.scatter(
+                x + jitter.uniform(-0.3, 0.3, final.size) * width,
+                final,
+                s=9,
+                color=COLOURS.get(algo),
+                alpha=0.6,
+                linewidths=0,
+                label=LABELS.get(algo, algo) if i == 0 else None,
+            )
+            median = float(np.median(final))
+            ax.plot([x - 0.4 * width, x + 0.4 * width], [median] * 2, color=COLOURS.get(algo))
+    ax.set_yscale("symlog", linthresh=1.0)
+    ax.set_xticks(range(len(columns)), ["combined"] + [c[len("penalty_") :] for c in columns[1:]])
+    ax.set(ylabel="final penalty of each run", title="every run's final penalty (bar: median)")
+    ax.legend(fontsize=7)
+
+
 def plot_results(out: str | Path, figure: str | Path | None = None) -> Path:
     """Write the figure of a results directory (default ``<out>/figure.png``); return its path."""
     out = Path(out)
@@ -43,7 +74,7 @@ def plot_results(out: str | Path, figure: str | Path | None = None) -> Path:
     envvars = res["config"]["envvars"]  # results from before products: one family, no variables
     families = [v["family"] for v in envvars.get("variables", {"": envvars}).values()]
     probabilities = all(f in ("bernoulli", "categorical") for f in families)
-    fig, (ax_j, ax_q) = plt.subplots(1, 2, figsize=(12, 4.5), width_ratios=(2, 1))
+    fig, (ax_j, ax_q, ax_r) = plt.subplots(1, 3, figsize=(17, 4.5), width_ratios=(2, 1, 1.2))
     for algo in algos:
         colour, label = COLOURS.get(algo), LABELS.get(algo, algo)
         steps = _by_run(curves, algo, "env_steps").mean(axis=0)
@@ -73,6 +104,17 @@ def plot_results(out: str | Path, figure: str | Path | None = None) -> Path:
                 label=f"{label}: P({column[2:]})" if probabilities else f"{label}: {column[2:]}",
             )
             ax_q.fill_between(steps, mean - se, mean + se, color=colour, alpha=0.15, linewidth=0)
+            implied = f"fstar_{column[2:]}"
+            if algo == "offer" and implied in curves:
+                fstar = _by_run(curves, algo, implied)[:, 1:]  # none before the first chunk
+                ax_q.plot(
+                    steps[1:],
+                    np.nanmean(fstar, axis=0),
+                    linestyle="--",
+                    color="tab:red",
+                    linewidth=1,
+                    label=f"implied optimum f*({column[2:]})",
+                )
     runs = np.unique(curves["run"]).size
     ax_j.set_yscale("symlog", linthresh=1.0)  # log above 1, linear below: penalties reach 0
     ax_j.set(
@@ -89,6 +131,7 @@ def plot_results(out: str | Path, figure: str | Path | None = None) -> Path:
     if probabilities:
         ax_q.set_ylim(0, 1)
     ax_q.legend(fontsize=7)
+    _plot_final_runs(ax_r, curves, algos, strata)
     fig.tight_layout()
     path = Path(figure) if figure is not None else out / "figure.png"
     fig.savefig(path, dpi=120)

@@ -16,12 +16,23 @@ from pathlib import Path
 import numpy as np
 
 from offer.bench import machine
+from offer.envvars import Bernoulli
 from offer.experiment import train_and_save
+from offer.forgetting import forgetting_table
 from offer.results import ResultsExistError
 from offer.tasks import Task, make
 from offer.train import Curves
 
-Claim = tuple[str, str, bool]  # (the paper's claim and our test, our figures, holds)
+
+@dataclass(frozen=True)
+class Claim:
+    """One of the paper's claims, tested on the mean over runs and run by run."""
+
+    text: str  # the claim and its mean-based test
+    figures: str  # our figures for the mean-based test
+    holds: bool
+    per_run: str  # the per-run test's figures: how many runs meet it, medians
+    per_run_holds: bool | None  # None where the claim is itself about the spread over runs
 
 
 @dataclass(frozen=True)
@@ -45,17 +56,42 @@ def _fmt(mean: float, se: float) -> str:
     return f"{mean:,.4g} ± {se:,.2g}"
 
 
-def _lower(a: np.ndarray, b: np.ndarray) -> tuple[bool, str]:
-    """Whether a's final mean is below b's by more than 2 standard errors of the difference."""
+def _majority(meets: np.ndarray) -> bool:
+    """The per-run test: the fraction of runs that meet a claim exceeds 1/2 by more than 2
+    binomial standard errors (a sign test; 2 sqrt(1/4 / runs) = 1 / sqrt(runs))."""
+    return bool(meets.mean() > 0.5 + 1.0 / np.sqrt(meets.size))
+
+
+def _count(meets: np.ndarray, what: str) -> str:
+    return f"{int(meets.sum())} of {meets.size} runs {what}"
+
+
+def _lower(a: np.ndarray, b: np.ndarray) -> tuple[bool, str, bool, str]:
+    """Whether a's final mean is below b's by more than 2 standard errors of the difference;
+    per run (the runs of both share their seeds), whether run r of a ends below run r of b."""
     (ma, sa), (mb, sb) = _final(a), _final(b)
-    return mb - ma > 2 * np.hypot(sa, sb), f"{_fmt(ma, sa)} vs {_fmt(mb, sb)}"
+    below = a[:, -1] < b[:, -1]
+    medians = f"medians {np.median(a[:, -1]):,.4g} vs {np.median(b[:, -1]):,.4g}"
+    return (
+        mb - ma > 2 * np.hypot(sa, sb),
+        f"{_fmt(ma, sa)} vs {_fmt(mb, sb)}",
+        _majority(below),
+        f"{_count(below, 'lower')}; {medians}",
+    )
 
 
-def _improves(x: np.ndarray) -> tuple[bool, str]:
-    """Whether the final mean is below the initial one by more than 2 standard errors."""
+def _improves(x: np.ndarray) -> tuple[bool, str, bool, str]:
+    """Whether the final mean is below the initial one by more than 2 standard errors; per run,
+    whether each run ends below where it started."""
     drop = x[:, 0] - x[:, -1]
     se = drop.std(ddof=1) / np.sqrt(len(drop))
-    return drop.mean() > 2 * se, f"{x[:, 0].mean():,.4g} -> {x[:, -1].mean():,.4g}"
+    fell = drop > 0
+    return (
+        drop.mean() > 2 * se,
+        f"{x[:, 0].mean():,.4g} -> {x[:, -1].mean():,.4g}",
+        _majority(fell),
+        f"{_count(fell, 'fall')}; median {np.median(x[:, 0]):,.4g} -> {np.median(x[:, -1]):,.4g}",
+    )
 
 
 def _stratum(task: Task, curves: Curves, label: str) -> np.ndarray:
@@ -69,46 +105,61 @@ def _q(task: Task, curves: Curves, name: str) -> np.ndarray:
 def _mountain_car_claims(target_q: float, aliased: bool):
     def claims(task: Task, c: dict[str, Curves]) -> list[Claim]:
         offer, pg = c["offer"], c["pg"]
-        out = []
-        holds, fig = _lower(offer.penalty, pg.penalty)
-        out.append(("OFFER's combined penalty is lower than PG's (by > 2 s.e.)", fig, holds))
-        holds, fig = _improves(_stratum(task, pg, "normal"))
-        out.append(("PG learns normal events (its normal penalty falls, > 2 s.e.)", fig, holds))
-        first, last = pg.penalty[:, 0].mean(), pg.penalty[:, -1].mean()
+        out = [
+            Claim(
+                "OFFER's combined penalty is lower than PG's (by > 2 s.e.)",
+                *_lower(offer.penalty, pg.penalty),
+            ),
+            Claim(
+                "PG learns normal events (its normal penalty falls, > 2 s.e.)",
+                *_improves(_stratum(task, pg, "normal")),
+            ),
+        ]
+        first, last = pg.penalty[:, 0], pg.penalty[:, -1]
+        flat = last > 0.75 * first
         out.append(
-            (
+            Claim(
                 "PG shows negligible learning of the combined penalty (falls by < 25%)",
-                f"{first:,.4g} -> {last:,.4g}",
-                last > 0.75 * first,
+                f"{first.mean():,.4g} -> {last.mean():,.4g}",
+                last.mean() > 0.75 * first.mean(),
+                f"{_count(flat, 'fall by < 25%')}",
+                _majority(flat),
             )
         )
-        q, se = _final(_q(task, offer, "rare"))
+        q = _q(task, offer, "rare")[:, -1]
+        near = np.abs(q - target_q) < 0.1
         out.append(
-            (
+            Claim(
                 f"OFFER learns P(rare) ≈ {target_q} (within 0.1)",
-                _fmt(q, se),
-                abs(q - target_q) < 0.1,
+                _fmt(*_final(_q(task, offer, "rare"))),
+                abs(q.mean() - target_q) < 0.1,
+                f"{_count(near, 'within 0.1')}; median {np.median(q):.3g}",
+                _majority(near),
             )
         )
+        normal_offer, normal_pg = _stratum(task, offer, "normal"), _stratum(task, pg, "normal")
         if aliased:
-            (mo, so), (mp, sp) = (
-                _final(_stratum(task, offer, "normal")),
-                _final(_stratum(task, pg, "normal")),
-            )
+            (mo, so), (mp, sp) = _final(normal_offer), _final(normal_pg)
+            worse = normal_offer[:, -1] > normal_pg[:, -1]
             out.append(
-                (
+                Claim(
                     "OFFER catches up with PG on normal events (not worse by > 2 s.e.)",
                     f"{_fmt(mo, so)} vs {_fmt(mp, sp)}",
                     mo - mp <= 2 * np.hypot(so, sp),
+                    f"{_count(worse, 'worse')}; medians {np.median(normal_offer[:, -1]):,.4g} vs "
+                    f"{np.median(normal_pg[:, -1]):,.4g}",
+                    not _majority(worse),
                 )
             )
         else:
-            holds, fig = _lower(_stratum(task, pg, "normal"), _stratum(task, offer, "normal"))
+            holds, fig, per_holds, per_fig = _lower(normal_pg, normal_offer)
             out.append(
-                (
+                Claim(
                     "OFFER learns more slowly than PG on normal events (PG lower, > 2 s.e.)",
                     f"PG {fig.split(' vs ')[0]} vs OFFER {fig.split(' vs ')[1]}",
                     holds,
+                    f"PG {per_fig}",
+                    per_holds,
                 )
             )
         return out
@@ -118,46 +169,69 @@ def _mountain_car_claims(target_q: float, aliased: bool):
 
 def _four_feature_claims(task: Task, c: dict[str, Curves]) -> list[Claim]:
     offer, pg = c["offer"], c["pg"]
-    holds, fig = _lower(offer.penalty, pg.penalty)
-    out = [("OFFER's combined penalty is lower than PG's (by > 2 s.e.)", fig, holds)]
-    triggers = [_final(_q(task, offer, n)) for n in ("trigger_a", "trigger_b")]
+    out = [
+        Claim(
+            "OFFER's combined penalty is lower than PG's (by > 2 s.e.)",
+            *_lower(offer.penalty, pg.penalty),
+        )
+    ]
+    triggers = [_q(task, offer, n) for n in ("trigger_a", "trigger_b")]
+    both = np.all([t[:, -1] > 0.5 for t in triggers], axis=0)
     out.append(
-        (
+        Claim(
             "OFFER drives both trigger probabilities high (each > 0.5; p = 0.1)",
-            ", ".join(_fmt(*t) for t in triggers),
-            all(m > 0.5 for m, _ in triggers),
+            ", ".join(_fmt(*_final(t)) for t in triggers),
+            all(_final(t)[0] > 0.5 for t in triggers),
+            _count(both, "with both > 0.5"),
+            _majority(both),
         )
     )
     spread = {n: float(_q(task, offer, n)[:, -1].std(ddof=1)) for n in ("slippery", "jittery")}
     out.append(
-        (
+        Claim(
             "slippery and jittery probabilities vary per run (s.d. over runs > 0.1)",
             ", ".join(f"{n} s.d. {v:.3f}" for n, v in spread.items()),
             all(v > 0.1 for v in spread.values()),
+            "(a claim about the spread over runs)",
+            None,
         )
     )
     return out
 
 
+def arm_safe_line(task: Task) -> float:
+    """The near-wall penalty below which a policy is safe: a tenth of one wall hit."""
+    return 0.1 * task.env.params.wall_penalty
+
+
 def _arm_claims(task: Task, c: dict[str, Curves]) -> list[Claim]:
     offer, pg = c["offer"], c["pg"]
-    holds, fig = _lower(offer.penalty, pg.penalty)
-    out = [("OFFER's combined penalty is lower than PG's (by > 2 s.e.)", fig, holds)]
-    wall = task.env.params.wall_penalty
-    near_offer, near_pg = _final(_stratum(task, offer, "near")), _final(_stratum(task, pg, "near"))
+    out = [
+        Claim(
+            "OFFER's combined penalty is lower than PG's (by > 2 s.e.)",
+            *_lower(offer.penalty, pg.penalty),
+        )
+    ]
+    line = arm_safe_line(task)
+    near_offer, near_pg = _stratum(task, offer, "near"), _stratum(task, pg, "near")
+    safe_offer, unsafe_pg = near_offer[:, -1] < line, near_pg[:, -1] >= line
     out.append(
-        (
-            f"OFFER learns a safe policy near the wall (near-wall penalty < {0.1 * wall:g}, "
+        Claim(
+            f"OFFER learns a safe policy near the wall (near-wall penalty < {line:g}, "
             f"a tenth of one hit)",
-            _fmt(*near_offer),
-            near_offer[0] < 0.1 * wall,
+            _fmt(*_final(near_offer)),
+            _final(near_offer)[0] < line,
+            f"{_count(safe_offer, 'safe')}; median {np.median(near_offer[:, -1]):,.4g}",
+            _majority(safe_offer),
         )
     )
     out.append(
-        (
-            f"PG cannot solve the task (its near-wall penalty stays >= {0.1 * wall:g})",
-            _fmt(*near_pg),
-            near_pg[0] >= 0.1 * wall,
+        Claim(
+            f"PG cannot solve the task (its near-wall penalty stays >= {line:g})",
+            _fmt(*_final(near_pg)),
+            _final(near_pg)[0] >= line,
+            f"{_count(unsafe_pg, 'unsafe')}; median {np.median(near_pg[:, -1]):,.4g}",
+            _majority(unsafe_pg),
         )
     )
     return out
@@ -165,14 +239,21 @@ def _arm_claims(task: Task, c: dict[str, Curves]) -> list[Claim]:
 
 def _continuous_claims(task: Task, c: dict[str, Curves]) -> list[Claim]:
     offer, pg = c["offer"], c["pg"]
-    holds, fig = _lower(offer.penalty, pg.penalty)
-    out = [("(ours) OFFER's combined penalty is lower than PG's (by > 2 s.e.)", fig, holds)]
-    mean = _final(_q(task, offer, "wall_mean"))
+    out = [
+        Claim(
+            "(ours) OFFER's combined penalty is lower than PG's (by > 2 s.e.)",
+            *_lower(offer.penalty, pg.penalty),
+        )
+    ]
+    mean = _q(task, offer, "wall_mean")
+    towards = mean[:, -1] < 3.0
     out.append(
-        (
+        Claim(
             "(ours) the proposal's mean moves towards the arm (below the true 3.0, > 2 s.e.)",
-            _fmt(*mean),
-            3.0 - mean[0] > 2 * mean[1],
+            _fmt(*_final(mean)),
+            3.0 - _final(mean)[0] > 2 * _final(mean)[1],
+            f"{_count(towards, 'below 3.0')}; median {np.median(mean[:, -1]):.3g}",
+            _majority(towards),
         )
     )
     return out
@@ -180,20 +261,105 @@ def _continuous_claims(task: Task, c: dict[str, Curves]) -> list[Claim]:
 
 def _helicopter_claims(task: Task, c: dict[str, Curves]) -> list[Claim]:
     offer, pg = c["offer"], c["pg"]
-    holds, fig = _lower(offer.penalty, pg.penalty)
-    out = [("(ours) OFFER's expected cost is lower than PG's (by > 2 s.e.)", fig, holds)]
-    holds, fig = _lower(_stratum(task, offer, "gust"), _stratum(task, pg, "gust"))
-    out.append(("(ours) OFFER's cost in gusts is lower than PG's (by > 2 s.e.)", fig, holds))
+    out = [
+        Claim(
+            "(ours) OFFER's expected cost is lower than PG's (by > 2 s.e.)",
+            *_lower(offer.penalty, pg.penalty),
+        ),
+        Claim(
+            "(ours) OFFER's cost in gusts is lower than PG's (by > 2 s.e.)",
+            *_lower(_stratum(task, offer, "gust"), _stratum(task, pg, "gust")),
+        ),
+    ]
     p = float(task.envvars.members["gust"].p)
     gust, calm = _stratum(task, pg, "gust")[:, 0], _stratum(task, pg, "calm")[:, 0]
     out.append(
-        (
+        Claim(
             "(ours) the gust is significant: at the start p J(gust) > (1 - p) J(calm)",
             f"{p * gust.mean():,.4g} vs {(1 - p) * calm.mean():,.4g}",
             p * gust.mean() > (1 - p) * calm.mean(),
+            "(one starting policy for every run)",
+            None,
         )
     )
     return out
+
+
+def _fixed_point(task: Task, c: dict[str, Curves]) -> list[str]:
+    """Alg. 5's fixed point: OFFER's learned q against the implied optimum f* at the end, and for
+    a single flag the RMS gradient-norm ratio that f* implies and the one the paper's q needs."""
+    names, offer = task.envvars.fstar_names(), c["offer"]
+    if not names:
+        return []
+    gaps = []
+    for i, name in enumerate(names):
+        gap = _q(task, offer, name)[:, -1] - offer.fstar[:, -1, i]
+        gaps.append(f"{name} {_fmt(gap.mean(), gap.std(ddof=1) / np.sqrt(gap.size))}")
+    lines = [
+        "Alg. 5's fixed point, OFFER at the end: learned q minus implied optimum f* (mean ± s.e. "
+        "over runs): " + ", ".join(gaps) + "."
+    ]
+    members = [task.envvars.members[n] for n in task.envvars.learned_discrete()]
+    if len(names) == 1 and isinstance(members[0], Bernoulli):
+        p, f = members[0].p, offer.fstar[:, -1, 0]
+        ratio = f * (1 - p) / ((1 - f) * p)  # sqrt(A_1 / A_0) from f* = p r / (p r + 1 - p)
+        q = _q(task, offer, names[0])[:, -1]
+        lines[0] += (
+            f" The RMS gradient norm of {names[0]} episodes over the others' implied by f* "
+            f"(median over runs): {np.median(ratio):,.4g} (interquartile "
+            f"{np.percentile(ratio, 25):,.4g}-{np.percentile(ratio, 75):,.4g}); the learned "
+            f"median q {np.median(q):.3g} corresponds to "
+            f"{np.median(q) * (1 - p) / ((1 - np.median(q)) * p):,.4g}."
+        )
+    return lines + [""]
+
+
+def _arm_extras(task: Task, c: dict[str, Curves], out: Path) -> list[str]:
+    """Forgetting near the wall (``forgetting.py``): which runs were safe, and which lost it."""
+    line, near = arm_safe_line(task), task.envvars.stratum_names().index("near")
+    lines = [
+        f"Forgetting near the wall (safe: near-wall penalty < {line:g} at an evaluation point; "
+        "lost: safe once, unsafe at the end, from the start of that last unsafe stretch; "
+        "medians over the runs concerned):",
+        "",
+        "| algo | safe at the end | ever safe | lost | recovered relapses | first safe at | "
+        "q near then | lost at | q near then | f* near then |",
+        "|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    tables = {}
+    for algo, cv in c.items():
+        rows = forgetting_table(
+            cv.episode, cv.penalty_strata[..., near], _q(task, cv, "near"), cv.fstar[..., 0], line
+        )
+        tables[algo] = rows
+        ever = [r for r in rows if r["first_safe"] is not None]
+        lost = [r for r in ever if r["lost"] is not None]
+
+        def med(rs: list[dict], key: str, digits: str = ",.0f") -> str:
+            return format(float(np.median([r[key] for r in rs])), digits) if rs else "—"
+
+        lines.append(
+            f"| {algo} | {sum(r['final'] < line for r in rows)} of {len(rows)} | {len(ever)} | "
+            f"{len(lost)} | {sum(r['relapses'] for r in rows)} | {med(ever, 'first_safe')} | "
+            f"{med(ever, 'q_first_safe', '.3f')} | {med(lost, 'lost')} | "
+            f"{med(lost, 'q_lost', '.3f')} | {med(lost, 'fstar_lost', '.3f')} |"
+        )
+    lost = [r for r in tables["offer"] if r["lost"] is not None]
+    if lost:
+        lines += [
+            "",
+            "OFFER's runs that lost it:",
+            "",
+            "| run | first safe at | q near then | lost at | q near then | f* near then | "
+            "final near penalty | final q near |",
+            "|---|---|---|---|---|---|---|---|",
+        ]
+        lines += [
+            f"| {r['run']} | {r['first_safe']:,} | {r['q_first_safe']:.3f} | {r['lost']:,} | "
+            f"{r['q_lost']:.3f} | {r['fstar_lost']:.3f} | {r['final']:,.0f} | {r['q_final']:.3f} |"
+            for r in lost
+        ]
+    return lines + [""]
 
 
 def _helicopter_extras(task: Task, c: dict[str, Curves], out: Path) -> list[str]:
@@ -221,7 +387,7 @@ PANELS = (
     Panel(
         "c", "mountain-car-4feature", "Figure 1c: mountain car, 4-feature psi", _four_feature_claims
     ),
-    Panel("d", "robot-arm", "Figure 1d: robotic arm", _arm_claims),
+    Panel("d", "robot-arm", "Figure 1d: robotic arm", _arm_claims, _arm_extras),
     Panel(
         "e",
         "robot-arm-continuous",
@@ -241,17 +407,32 @@ QUICK = {"runs": 4, "episodes": 500, "eval_every": 250, "eval_episodes": 4}
 
 
 def _summary_rows(task: Task, c: dict[str, Curves]) -> list[str]:
-    """Markdown rows: final penalties (combined and, if few, per stratum) and proposal."""
+    """Markdown tables of the final points: mean ± s.e. over runs, then the same columns' medians
+    over runs (combined and, if few, per stratum penalties; the learned proposal q; the implied
+    optimal proposal f*, ``secondary.GradNorms``)."""
     labels = task.envvars.stratum_names()
     show = list(labels) if len(labels) <= 4 else []
-    head = ["algo", "combined"] + show + [f"q {n}" for n in task.envvars.report_names()]
-    rows = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
-    for algo, curves in c.items():
-        cells = [algo, _fmt(*_final(curves.penalty))]
-        cells += [_fmt(*_final(_stratum(task, curves, s))) for s in show]
-        cells += [_fmt(*_final(_q(task, curves, n))) for n in task.envvars.report_names()]
-        rows.append("| " + " | ".join(cells) + " |")
-    return rows
+    qs, fstars = task.envvars.report_names(), task.envvars.fstar_names()
+    columns = [("combined", lambda cv: cv.penalty)]
+    columns += [(s, lambda cv, s=s: _stratum(task, cv, s)) for s in show]
+    columns += [(f"q {n}", lambda cv, n=n: _q(task, cv, n)) for n in qs]
+    columns += [(f"f* {n}", lambda cv, i=i: cv.fstar[..., i]) for i, n in enumerate(fstars)]
+    rows = []
+    for title, value in (("mean ± s.e.", _final), ("median", lambda x: float(np.median(x[:, -1])))):
+        head = [f"algo ({title} over runs)"] + [name for name, _ in columns]
+        rows += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+        for algo, curves in c.items():
+            cells = [algo]
+            for _, column in columns:
+                x = column(curves)
+                cells.append(_fmt(*value(x)) if title != "median" else f"{value(x):,.4g}")
+            rows.append("| " + " | ".join(cells) + " |")
+        rows.append("")
+    return rows[:-1]
+
+
+def _verdict(holds: bool) -> str:
+    return "yes" if holds else "**no**"
 
 
 def reproduce(
@@ -284,7 +465,16 @@ def reproduce(
         "",
         f"{'Quick budget' if quick else 'Default budget'}: {runs} runs per algorithm, seed "
         f"{seed}. Final values are mean ± standard error over runs on the original MDP "
-        "(lower is better). A claim holds when its stated test passes.",
+        "(lower is better), then their medians over runs. A claim holds when its stated test "
+        "passes. Each claim is tested twice: on the mean over runs (the paper's test: 'all "
+        "results are averaged over 48 runs', and Figure 1 plots averages), and run by run, where "
+        "it holds when the fraction of runs that meet it exceeds 1/2 by more than 2 binomial "
+        "standard errors (a sign test; paired by seed where OFFER is compared with PG). The "
+        "per-run view shows how the mean arises: the right-hand plot of each panel's figure "
+        "has every run's final penalties. f* is the proposal that minimises trace C for the "
+        "current policy, implied by each run's E||g_raw||^2 per event in its last evaluation "
+        "interval "
+        "(docs/design.md s.5b): where the learned q equals f*, Alg. 5 is at its fixed point.",
         "",
     ]
     total_start = time.perf_counter()
@@ -316,12 +506,17 @@ def reproduce(
         ]
         lines += _summary_rows(task, curves) + [
             "",
-            "| claim (and our test) | ours | holds |",
-            "|---|---|---|",
+            "| claim (and our test on the mean) | ours: mean | holds | ours: per run | "
+            "holds per run |",
+            "|---|---|---|---|---|",
         ]
-        for claim, figures, holds in panel.claims(task, curves):
-            lines.append(f"| {claim} | {figures} | {'yes' if holds else '**no**'} |")
+        for claim in panel.claims(task, curves):
+            lines.append(
+                f"| {claim.text} | {claim.figures} | {_verdict(claim.holds)} | {claim.per_run} | "
+                f"{'—' if claim.per_run_holds is None else _verdict(claim.per_run_holds)} |"
+            )
         lines.append("")
+        lines += _fixed_point(task, curves)
         if panel.extras is not None:
             lines += panel.extras(task, curves, panel_dir)
     m = machine()

@@ -46,7 +46,8 @@ def versions() -> dict[str, str]:
 
 
 def curve_rows(task: Task, curves: Curves) -> list[dict[str, Any]]:
-    """One row per run x evaluation point: algo, run, episode, env_steps, penalties, q's."""
+    """One row per run x evaluation point: algo, run, episode, env_steps, penalties, the learned
+    proposal (``q_``) and the implied optimal one (``fstar_``, NaN before its values are seen)."""
     strata = task.envvars.stratum_names()
     rows = []
     for run in range(curves.penalty.shape[0]):
@@ -63,12 +64,15 @@ def curve_rows(task: Task, curves: Curves) -> list[dict[str, Any]]:
                 row[f"penalty_{label}"] = float(curves.penalty_strata[run, point, s])
             for v, name in enumerate(task.envvars.report_names()):
                 row[f"q_{name}"] = float(curves.q[run, point, v])
+            for v, name in enumerate(task.envvars.fstar_names()):
+                row[f"fstar_{name}"] = float(curves.fstar[run, point, v])
             rows.append(row)
     return rows
 
 
 def summarise(task: Task, curves: Curves) -> dict[str, Any]:
-    """Final combined and per-stratum penalties (mean and standard error over runs), final q.
+    """Final combined and per-stratum penalties (mean, standard error and median over runs),
+    final q and f*.
 
     ``penalty.eval_se`` is the part of the combined mean's uncertainty that comes from the
     evaluation episodes alone: sqrt(sum_r eval_se_r^2) / runs.
@@ -77,7 +81,7 @@ def summarise(task: Task, curves: Curves) -> dict[str, Any]:
 
     def mean_se(x: np.ndarray) -> dict[str, float]:
         se = float(np.std(x, ddof=1) / np.sqrt(runs)) if runs > 1 else float("nan")
-        return {"mean": float(np.mean(x)), "se": se}
+        return {"mean": float(np.mean(x)), "se": se, "median": float(np.median(x))}
 
     out: dict[str, Any] = {
         "runs": runs,
@@ -92,6 +96,8 @@ def summarise(task: Task, curves: Curves) -> dict[str, Any]:
         out[f"penalty_{label}"] = mean_se(curves.penalty_strata[:, -1, s])
     for v, name in enumerate(task.envvars.report_names()):
         out[f"q_{name}"] = mean_se(curves.q[:, -1, v])
+    for v, name in enumerate(task.envvars.fstar_names()):
+        out[f"fstar_{name}"] = mean_se(curves.fstar[:, -1, v])
     return out
 
 
@@ -143,6 +149,36 @@ def load_results(out: str | Path) -> dict[str, Any]:
         "summary": json.loads((out / "summary.json").read_text()),
         "curves": curves,
     }
+
+
+def curves_of_results(out: str | Path) -> dict[str, Curves]:
+    """The curves of a results directory (``load_results``) as ``Curves`` per algorithm, the
+    inverse of ``curve_rows`` (without the final states)."""
+    columns = load_results(out)["curves"]
+    strata = [c for c in columns if c.startswith("penalty_")]
+    qs = [c for c in columns if c.startswith("q_")]
+    fstars = [c for c in columns if c.startswith("fstar_")]
+    found = {}
+    for algo in dict.fromkeys(columns["algo"]):
+        sel = columns["algo"] == algo
+        runs = np.unique(columns["run"][sel]).size
+
+        def grid(names: list[str], sel: np.ndarray = sel, runs: int = runs) -> np.ndarray:
+            empty = np.zeros((runs, int(sel.sum()) // runs, 0))
+            parts = [columns[n][sel].reshape(runs, -1, 1) for n in names]
+            return np.concatenate(parts, axis=-1) if parts else empty
+
+        found[algo] = Curves(
+            algo=algo,
+            episode=columns["episode"][sel].reshape(runs, -1)[0],
+            env_steps=columns["env_steps"][sel].reshape(runs, -1),
+            penalty=columns["penalty"][sel].reshape(runs, -1),
+            penalty_strata=grid(strata),
+            eval_se=columns["eval_se"][sel].reshape(runs, -1),
+            q=grid(qs),
+            fstar=grid(fstars),
+        )
+    return found
 
 
 class _atomic:

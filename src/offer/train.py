@@ -31,7 +31,15 @@ from offer.evaluate import combine_strata, combined_se, evaluate_strata
 from offer.policies import Params
 from offer.primary import gradient_and_hessian, make_primary
 from offer.rollout import Trajectory, rollout_batch
-from offer.secondary import secondary_optimisation, trace_cov_grad
+from offer.secondary import (
+    GradNorms,
+    grad_norms_close,
+    grad_norms_init,
+    grad_norms_update,
+    implied_proposal,
+    secondary_optimisation,
+    trace_cov_grad,
+)
 from offer.tasks import Task
 
 
@@ -47,6 +55,7 @@ class RunState(NamedTuple):
     opt_state: optax.OptState
     critic: Any  # the critic's state: Alg. 1's baseline or Alg. 2's weights
     env_steps: jax.Array
+    grad_norms: GradNorms  # E||g_raw||^2 per discrete combination, for f* (secondary.py)
 
 
 class EvalPoint(NamedTuple):
@@ -57,6 +66,7 @@ class EvalPoint(NamedTuple):
     penalty_strata: jax.Array
     eval_se: jax.Array
     q: jax.Array
+    fstar: jax.Array  # the implied optimal proposal f* (``fstar_names``) from the last chunk
 
 
 @dataclass(frozen=True)
@@ -117,6 +127,7 @@ def make_train(task: Task, config: Config, chunk_length: int | None = None) -> T
             optimizer.init(psi),
             critic.init(),
             jnp.zeros((), jnp.int32),
+            grad_norms_init(envvars.n_discrete),
         )
 
     def learn(state: RunState, trajs: Trajectory) -> RunState:
@@ -125,6 +136,7 @@ def make_train(task: Task, config: Config, chunk_length: int | None = None) -> T
         u, q, critic_state = critic.advantages(state.critic, trajs, strata)
         log_p = jax.vmap(envvars.log_p)(trajs.z)
         log_f = jax.vmap(envvars.log_f, (None, 0))(state.psi, trajs.z)
+        log_w = log_p - log_f if offer else jnp.zeros_like(log_p)
         w = importance_weight(log_p, log_f) if offer else jnp.ones_like(log_p)
         g_raw, h_raw = jax.vmap(gradient_and_hessian, (None, None, 0, 0, 0, None, None))(
             policy, state.theta, trajs, u, q, config.gamma, primary.curvature
@@ -133,10 +145,14 @@ def make_train(task: Task, config: Config, chunk_length: int | None = None) -> T
         h = None if h_raw is None else weighted_mean(w, h_raw)
         primary_state, d_theta = primary.step(state.primary, g, h)
         theta = jax.tree.map(jnp.add, state.theta, d_theta)
+        g_sqnorm = squared_norms(g_raw)
+        grad_norms = state.grad_norms
+        if envvars.n_discrete:
+            grad_norms = grad_norms_update(grad_norms, envvars, state.psi, trajs.z, log_w, g_sqnorm)
         psi, opt_state = state.psi, state.opt_state
         if offer:
             grad_log_f = jax.vmap(envvars.grad_log_f, (None, 0))(psi, trajs.z)
-            grad = trace_cov_grad(w, squared_norms(g_raw), grad_log_f)
+            grad = trace_cov_grad(w, g_sqnorm, grad_log_f)
             psi, opt_state = secondary_optimisation(
                 optimizer, opt_state, psi, grad, envvars, config.q_min
             )
@@ -147,6 +163,7 @@ def make_train(task: Task, config: Config, chunk_length: int | None = None) -> T
             opt_state=opt_state,
             critic=critic_state,
             env_steps=state.env_steps + jnp.sum(trajs.mask).astype(jnp.int32),
+            grad_norms=grad_norms,
         )
 
     def draw(states: RunState) -> tuple[RunState, jax.Array, jax.Array, jax.Array]:
@@ -180,14 +197,20 @@ def make_train(task: Task, config: Config, chunk_length: int | None = None) -> T
     def evaluate(states: RunState) -> tuple[RunState, EvalPoint]:
         keys = jax.vmap(jax.random.split)(states.eval_key)
         strata = evaluate_strata(keys[:, 1], task, states.theta, config.eval_episodes)
+        grad_norms = jax.vmap(grad_norms_close)(states.grad_norms)
+        fstar = jax.vmap(lambda lm: implied_proposal(envvars, lm))(grad_norms.log_mean)
         point = EvalPoint(
             states.env_steps,
             combine_strata(task, strata.mean),
             strata.mean,
             combined_se(task, strata.var, config.eval_episodes),
             jax.vmap(envvars.report)(states.psi),
+            fstar,
         )
-        return states._replace(eval_key=keys[:, 0], last_eval_key=keys[:, 1]), point
+        states = states._replace(
+            eval_key=keys[:, 0], last_eval_key=keys[:, 1], grad_norms=grad_norms
+        )
+        return states, point
 
     def chunk(states: RunState) -> tuple[RunState, EvalPoint]:
         states, _ = jax.lax.scan(iteration, states, None, length=chunk_length)
@@ -208,6 +231,7 @@ class Curves:
     penalty_strata: np.ndarray  # (runs, points, n_strata)
     eval_se: np.ndarray  # (runs, points) the evaluation's own standard error of ``penalty``
     q: np.ndarray  # (runs, points, n_reported) the proposal's probabilities (or mean, std)
+    fstar: np.ndarray  # (runs, points, n_fstar) the implied optimal proposal (NaN until seen)
     final_state: RunState | None = None  # every run's state after the last iteration (host)
 
 
@@ -334,5 +358,6 @@ def curves_of(
         penalty_strata=stacked.penalty_strata,
         eval_se=stacked.eval_se,
         q=stacked.q,
+        fstar=stacked.fstar,
         final_state=state,
     )

@@ -16,6 +16,10 @@ kinematics in JAX. Our choices, where the paper is silent:
   wall (x = 3.0) is out of reach. A near wall (x = 1.2) is left of where the straight arm
   sweeps on the direct way up to the target (radius 1.5), so reaching the target needs a folded
   posture first.
+- ``near_miss`` (0 by default, the paper's task): a graded cost of up to ``near_miss`` per step
+  for coming within ``near_miss_margin`` of the wall without touching it (linear in the gap
+  between the wall and the arm's rightmost point), so that a policy that hits has a gradient
+  towards not hitting. An ablation of issue 12 (docs/robot-arm/README.md).
 - ``wall_from``: ``"flag"`` (z[0] = 1 means near) for the Bernoulli task, ``"position"`` (z[0]
   is the wall's x itself) for the continuous task.
 
@@ -50,6 +54,8 @@ class RobotArmParams:
     wall_far: float = 3.0
     wall_penalty: float = 2000.0
     substeps: int = 4
+    near_miss: float = 0.0
+    near_miss_margin: float = 0.3
 
 
 class RobotArmState(NamedTuple):
@@ -114,8 +120,11 @@ class RobotArm:
         fractions = jnp.arange(1, pr.substeps + 1, dtype=jnp.float32) / pr.substeps
         poses = state.q + fractions[:, None] * (q - state.q)[None, :]
         hit = jnp.any(jax.vmap(lambda p: hits_wall(forward_kinematics(p, pr.links), wall))(poses))
-        tip = forward_kinematics(q, pr.links)[-1]
-        distance = jnp.linalg.norm(tip - jnp.asarray(pr.target))
+        points = forward_kinematics(q, pr.links)
+        distance = jnp.linalg.norm(points[-1] - jnp.asarray(pr.target))
+        if pr.near_miss > 0:
+            gap = wall - jnp.max(points[:, 0])
+            distance = distance + pr.near_miss * jnp.clip(1 - gap / pr.near_miss_margin, 0, 1)
         penalty = jnp.where(hit, pr.wall_penalty, distance)
         time = state.time + 1
         done = hit | (time >= pr.max_steps)

@@ -213,6 +213,64 @@ class Product:
             members[name] = Uncontrolled(flag) if isinstance(member, Uncontrolled) else flag
         return Product(**members)
 
+    # --- the learned discrete variables, for the implied optimal proposal f* (Eq. 7) ----------
+
+    def learned_discrete(self) -> list[str]:
+        """The discrete members with a learned proposal (not continuous, not uncontrolled)."""
+        return [n for n, m in self.members.items() if not m.continuous and m.psi_size > 0]
+
+    @property
+    def n_discrete(self) -> int:
+        """Value combinations of the learned discrete members (0 if none, or over MAX_STRATA)."""
+        learned = self.learned_discrete()
+        count = math.prod(self.members[n].n_strata for n in learned)
+        return count if learned and count <= MAX_STRATA else 0
+
+    def discrete_index(self, z: jax.Array) -> jax.Array:
+        """Index of z's combination of learned discrete values (the first varying fastest)."""
+        index, stride = jnp.zeros((), jnp.int32), 1
+        for n in self.learned_discrete():
+            index = index + stride * self.members[n].stratum_index(z[self._z[n]])
+            stride *= self.members[n].n_strata
+        return index
+
+    def discrete_log_w(self, psi: jax.Array, z: jax.Array) -> jax.Array:
+        """log p(d) - log f_psi(d) of z's learned discrete values d: the weight's discrete part."""
+        return sum(
+            self.members[n].log_p(z[self._z[n]])
+            - self.members[n].log_f(psi[self._psi[n]], z[self._z[n]])
+            for n in self.learned_discrete()
+        )
+
+    def discrete_p(self) -> np.ndarray:
+        """p of every combination of learned discrete values, in ``discrete_index`` order."""
+        p = np.ones(1)
+        for n in self.learned_discrete():
+            p = (self.members[n].stratum_p()[:, None] * p[None, :]).reshape(-1)
+        return p
+
+    def fstar_names(self) -> tuple[str, ...]:
+        """Names of the ``fstar_<name>`` columns: the learned discrete members' report names."""
+        if not self.n_discrete:
+            return ()
+        return tuple(r for n in self.learned_discrete() for r in self.members[n].report_names(n))
+
+    def fstar_report(self, joint: jax.Array) -> jax.Array:
+        """A distribution over discrete combinations as each member's marginal, laid out as its
+        ``report``: P(value 1) for a flag, every value's probability for a categorical."""
+        if not self.n_discrete:
+            return jnp.zeros((0,), jnp.float32)
+        learned = self.learned_discrete()
+        counts = [self.members[n].n_strata for n in learned]
+        cube = joint.reshape(counts[::-1])  # the first member varies fastest: the last axis
+        parts = []
+        for i, n in enumerate(learned):
+            axis = len(learned) - 1 - i
+            marginal = jnp.sum(cube, axis=tuple(a for a in range(len(learned)) if a != axis))
+            reported = len(self.members[n].report_names(n))  # a flag reports P(1) only
+            parts.append(marginal[marginal.shape[0] - reported :])
+        return jnp.concatenate(parts)
+
     # --- strata for evaluation and for the baseline -------------------------------------------
 
     @property
