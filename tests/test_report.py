@@ -72,6 +72,11 @@ def test_mean_median_and_fraction_come_from_the_same_final_points(arm, loaded):
     # the mean (218) is above the line 200 but 9 of 10 runs (> 1/2 + 1/sqrt(10)) are below it
     assert safe.figures.startswith("218 ±") and not safe.holds
     assert safe.per_run == "9 of 10 runs safe; median 20" and safe.per_run_holds
+    combined = claims["OFFER's combined penalty is lower than PG's"]
+    assert combined.figures.startswith(f"{c['offer'].penalty[:, -1].mean():,.4g} ±")
+    # 0.98 far + 0.02 near: OFFER's far is 1 below PG's in every run, and only run 9 (near
+    # 2000 against PG's 0) ends above PG's: 9 of 10 > 1/2 + 1/sqrt(10)
+    assert combined.per_run.startswith("9 of 10 runs lower") and combined.per_run_holds
     pg = claims["PG cannot solve the task"]
     # mean 1,200 >= 200; 6 of 10 unsafe is not more than 1/2 + 0.316 of the runs
     assert pg.holds and pg.per_run == "6 of 10 runs unsafe; median 2,000" and not pg.per_run_holds

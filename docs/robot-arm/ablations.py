@@ -5,11 +5,20 @@ that changes one thing of ``robot-arm``; the other two ablations are Config fiel
 ``critic``), see ``ablations.toml``.
 """
 
+import json
+import sys
 from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
 
 import offer
-from offer.envs import RobotArm
+from offer.checkpoint import evaluate_saved
+from offer.envs.robot_arm import RobotArm
+from offer.forgetting import forgetting_table
 from offer.policies import LinearGaussian
+from offer.report import arm_safe_line
+from offer.results import curves_of_results
 
 NEAR_MISS = 20.0  # at most 20 per step (a hit costs 2000) within 0.3 of the wall
 
@@ -34,3 +43,46 @@ def graded_penalty() -> offer.Task:
         name="robot-arm-graded",
         env=RobotArm(replace(task.env.params, near_miss=NEAR_MISS), task.env.wall_from),
     )
+
+
+def table(sweep: str | Path) -> str:
+    """The ablation table of a sweep of ``ablations.toml``: per cell and algorithm, the final
+    penalties (mean ± s.e. and median over runs), runs safe near the wall, runs that lost it,
+    and the learned P(near); the graded cells' policies also re-evaluated on the faithful arm."""
+    arm = offer.make("robot-arm")
+    line = arm_safe_line(arm)
+    head = (
+        "| cell | algo | combined | far | near | median near | safe at the end | lost | "
+        "final q near | near, faithful penalty |\n|---|---|---|---|---|---|---|---|---|---|"
+    )
+    rows = [head]
+    index = json.loads((Path(sweep) / "sweep.json").read_text())["cells"]
+    for name in index:
+        out = Path(sweep) / name
+        faithful = evaluate_saved(out, task=arm)["algos"] if "graded" in name else {}
+        for algo, c in curves_of_results(out).items():
+            near = c.penalty_strata[:, :, 1]
+            q = c.q[:, :, 0]
+            events = forgetting_table(c.episode, near, q, c.fstar[:, :, 0], line)
+            lost = sum(e["lost"] is not None for e in events)
+            cells = [name.replace("--seed=0", ""), algo]
+            for x in (c.penalty, c.penalty_strata[:, :, 0], near):
+                cells.append(
+                    f"{x[:, -1].mean():,.1f} ± {x[:, -1].std(ddof=1) / np.sqrt(len(x)):,.1f}"
+                )
+            cells += [
+                f"{np.median(near[:, -1]):,.1f}",
+                f"{(near[:, -1] < line).sum()} of {len(near)}",
+            ]
+            cells += [str(lost), f"{q[:, -1].mean():.3f}"]
+            if algo in faithful:
+                hit = np.asarray(faithful[algo]["penalty_near"]["per_run"])
+                cells.append(f"{hit.mean():,.1f} ({(hit < line).sum()} safe)")
+            else:
+                cells.append("")
+            rows.append("| " + " | ".join(cells) + " |")
+    return "\n".join(rows) + "\n"
+
+
+if __name__ == "__main__":
+    print(table(sys.argv[1]))

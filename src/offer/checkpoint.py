@@ -32,6 +32,21 @@ def params_dir(out: str | Path, algo: str) -> Path:
     return Path(out).resolve() / PARAMS / algo
 
 
+def _leaves(tree: Any) -> dict[str, Any]:
+    """The non-empty leaves of a tree by their position: orbax cannot save zero-size arrays
+    (a task without discrete variables has no f* statistics, say)."""
+    return {f"leaf{i}": x for i, x in enumerate(jax.tree.leaves(tree)) if np.size(x)}
+
+
+def _refill(abstract: Any, stored: dict[str, Any]) -> Any:
+    """The tree of ``abstract`` from ``_leaves``' dict, its zero-size leaves made anew."""
+    leaves, treedef = jax.tree.flatten(abstract)
+    return jax.tree.unflatten(
+        treedef,
+        [stored.get(f"leaf{i}", np.zeros(x.shape, x.dtype)) for i, x in enumerate(leaves)],
+    )
+
+
 def save_params(out: str | Path, algo: str, state: Any) -> Path:
     """Write the final ``RunState`` of every run (and its theta and psi) under ``out``."""
     import orbax.checkpoint as ocp
@@ -40,7 +55,8 @@ def save_params(out: str | Path, algo: str, state: Any) -> Path:
     if path.exists():
         shutil.rmtree(path)  # the caller has checked that ``out`` may be written
     path.parent.mkdir(parents=True, exist_ok=True)
-    tree = {"theta": state.theta, "psi": state.psi, "state": state}
+    kept = {k: v for k, v in state._asdict().items() if k != "grad_norms"}  # training's only
+    tree = {"theta": state.theta, "psi": state.psi, "state": kept}
     checkpointer = ocp.StandardCheckpointer()
     checkpointer.save(path, jax.device_get(tree))
     checkpointer.wait_until_finished()
@@ -174,8 +190,8 @@ class CheckpointStore:
 
         points = jax.tree.map(lambda *xs: np.stack(xs, axis=1), *progress.points)
         args = ocp.args.Composite(
-            state=ocp.args.StandardSave(jax.device_get(progress.state)),
-            points=ocp.args.StandardSave(points._asdict()),
+            state=ocp.args.StandardSave(_leaves(jax.device_get(progress.state))),
+            points=ocp.args.StandardSave({k: v for k, v in points._asdict().items() if v.size}),
         )
         self.manager.save(len(progress.points) - 1, args=args, force=True)
         self.manager.wait_until_finished()
@@ -190,7 +206,8 @@ class CheckpointStore:
         self.manager.reload()
         for step in sorted(self.manager.all_steps(), reverse=True):
             args = ocp.args.Composite(
-                state=ocp.args.StandardRestore(abstract_state), points=ocp.args.StandardRestore()
+                state=ocp.args.StandardRestore(_leaves(abstract_state)),
+                points=ocp.args.StandardRestore(),
             )
             try:
                 restored = self.manager.restore(step, args=args)
@@ -201,10 +218,16 @@ class CheckpointStore:
                     stacklevel=2,
                 )
                 continue
-            stacked = EvalPoint(**{k: np.asarray(v) for k, v in restored.points.items()})
+            shape = np.shape(restored.points["penalty"])  # (runs, points); empty fields: (..., 0)
+            stacked = EvalPoint(
+                **{
+                    k: np.asarray(restored.points.get(k, np.zeros((*shape, 0), np.float32)))
+                    for k in EvalPoint._fields
+                }
+            )
             count = stacked.penalty.shape[1]
             points = [jax.tree.map(lambda x, i=i: x[:, i], stacked) for i in range(count)]
-            return Snapshot(jax.device_get(restored.state), points)
+            return Snapshot(_refill(abstract_state, jax.device_get(restored.state)), points)
         if self.manager.all_steps():
             raise ValueError(
                 f"no usable checkpoint in {self.path} (every one is unreadable); "
@@ -262,6 +285,7 @@ def evaluate_saved(
             "per_run": combined.tolist(),
         }
         for s, label in enumerate(task.envvars.stratum_names()):
-            row[f"penalty_{label}"] = mean_se(np.asarray(strata.mean)[:, s])
+            per_run = np.asarray(strata.mean)[:, s]
+            row[f"penalty_{label}"] = {**mean_se(per_run), "per_run": per_run.tolist()}
         table["algos"][algo] = row
     return table

@@ -66,31 +66,31 @@ def _count(meets: np.ndarray, what: str) -> str:
     return f"{int(meets.sum())} of {meets.size} runs {what}"
 
 
-def _lower(a: np.ndarray, b: np.ndarray) -> tuple[bool, str, bool, str]:
+def _lower(a: np.ndarray, b: np.ndarray) -> tuple[str, bool, str, bool]:
     """Whether a's final mean is below b's by more than 2 standard errors of the difference;
     per run (the runs of both share their seeds), whether run r of a ends below run r of b."""
     (ma, sa), (mb, sb) = _final(a), _final(b)
     below = a[:, -1] < b[:, -1]
     medians = f"medians {np.median(a[:, -1]):,.4g} vs {np.median(b[:, -1]):,.4g}"
     return (
-        mb - ma > 2 * np.hypot(sa, sb),
         f"{_fmt(ma, sa)} vs {_fmt(mb, sb)}",
-        _majority(below),
+        mb - ma > 2 * np.hypot(sa, sb),
         f"{_count(below, 'lower')}; {medians}",
+        _majority(below),
     )
 
 
-def _improves(x: np.ndarray) -> tuple[bool, str, bool, str]:
+def _improves(x: np.ndarray) -> tuple[str, bool, str, bool]:
     """Whether the final mean is below the initial one by more than 2 standard errors; per run,
     whether each run ends below where it started."""
     drop = x[:, 0] - x[:, -1]
     se = drop.std(ddof=1) / np.sqrt(len(drop))
     fell = drop > 0
     return (
-        drop.mean() > 2 * se,
         f"{x[:, 0].mean():,.4g} -> {x[:, -1].mean():,.4g}",
-        _majority(fell),
+        drop.mean() > 2 * se,
         f"{_count(fell, 'fall')}; median {np.median(x[:, 0]):,.4g} -> {np.median(x[:, -1]):,.4g}",
+        _majority(fell),
     )
 
 
@@ -152,7 +152,7 @@ def _mountain_car_claims(target_q: float, aliased: bool):
                 )
             )
         else:
-            holds, fig, per_holds, per_fig = _lower(normal_pg, normal_offer)
+            fig, holds, per_fig, per_holds = _lower(normal_pg, normal_offer)
             out.append(
                 Claim(
                     "OFFER learns more slowly than PG on normal events (PG lower, > 2 s.e.)",
@@ -359,7 +359,12 @@ def _arm_extras(task: Task, c: dict[str, Curves], out: Path) -> list[str]:
             f"{r['q_lost']:.3f} | {r['fstar_lost']:.3f} | {r['final']:,.0f} | {r['q_final']:.3f} |"
             for r in lost
         ]
-    return lines + [""]
+    return lines + [
+        "",
+        "Why, and what removes it (ablations, 48 runs each, run as one `offer sweep`): "
+        "docs/robot-arm/README.md.",
+        "",
+    ]
 
 
 def _helicopter_extras(task: Task, c: dict[str, Curves], out: Path) -> list[str]:
@@ -474,7 +479,7 @@ def reproduce(
         "has every run's final penalties. f* is the proposal that minimises trace C for the "
         "current policy, implied by each run's E||g_raw||^2 per event in its last evaluation "
         "interval "
-        "(docs/design.md s.5b): where the learned q equals f*, Alg. 5 is at its fixed point.",
+        "(docs/design.md s.5.1): where the learned q equals f*, Alg. 5 is at its fixed point.",
         "",
     ]
     total_start = time.perf_counter()
