@@ -171,3 +171,26 @@ def test_a_forced_new_run_leaves_nothing_of_the_old_one(uninterrupted, tmp_path)
     proc.send_signal(signal.SIGTERM)
     proc.communicate(timeout=120)
     assert not (out / "params").exists() and not (out / "checkpoints" / "pg").exists()
+
+
+def test_a_task_without_discrete_variables_resumes_to_the_uninterrupted_run(tmp_path):
+    """robot-arm-continuous has no f* statistics (zero-size arrays, which orbax cannot save):
+    stopped after two chunks and resumed, it gives the uninterrupted run's curves and state."""
+    import offer
+    from offer.experiment import Interrupted, train_and_save
+
+    task = offer.make("robot-arm-continuous")
+    configs = [
+        offer.Config(algo=a, episodes=60, eval_every=20, eval_episodes=2) for a in ("offer", "pg")
+    ]
+    whole, _ = train_and_save(task, configs, 2, 0, tmp_path / "whole", checkpoint_every=1)
+    asked = iter([False, True])
+    with pytest.raises(Interrupted):
+        train_and_save(
+            task, configs, 2, 0, tmp_path / "part", checkpoint_every=1, stop=lambda: next(asked)
+        )
+    resumed, _ = train_and_save(task, configs, 2, 0, tmp_path / "part", resume=True)
+    for algo in ("offer", "pg"):
+        np.testing.assert_array_equal(resumed[algo].penalty, whole[algo].penalty)
+        assert resumed[algo].fstar.shape == (2, 4, 0)
+    assert same_params(tmp_path / "whole", tmp_path / "part")

@@ -71,50 +71,71 @@ WIND = Normal(0.0, 1.0)
 PSI_WIND = jnp.asarray([0.5, np.log(1.3)], jnp.float32)  # a proposal N(0.5, 1.3^2) for it
 
 
+def _wind_moments():
+    """E_f[w_c^2] and E_f[w_c^2 (1 + c^2)] for the wind c ~ f = N(0.5, 1.3^2), p = N(0, 1), by
+    quadrature: integral p(c)^2 / f(c) h(c) dc."""
+    c = np.linspace(-20.0, 20.0, 400_001)
+    p = np.exp(-0.5 * c**2) / np.sqrt(2 * np.pi)
+    f = np.exp(-0.5 * ((c - 0.5) / 1.3) ** 2) / (1.3 * np.sqrt(2 * np.pi))
+    return np.trapezoid(p**2 / f, c), np.trapezoid(p**2 / f * (1 + c**2), c)
+
+
 def _online_fstar(ev, psi, scale, key, episodes):
-    """f* from the online estimate over ``episodes`` draws z ~ f_psi with g ~ N(0, s_d^2 I_4),
-    s_d = scale[d] for d the discrete value: what ``train.learn`` accumulates per chunk."""
+    """f* from the online estimate over ``episodes`` draws z ~ f_psi with g ~ N(0, s^2 I_4),
+    s = scale[d] for the discrete value d, times sqrt(1 + c^2) (c the wind) for the last value:
+    what ``train.learn`` accumulates per chunk."""
     k_z, k_g = jax.random.split(key)
     z = jax.vmap(lambda k: ev.sample_f(k, psi))(jax.random.split(k_z, episodes))
     d = jax.vmap(ev.discrete_index)(z)
-    g = scale[d][:, None] * jax.random.normal(k_g, (episodes, 4))
-    log_w = jax.vmap(ev.log_p)(z) - jax.vmap(ev.log_f, (None, 0))(psi, z)
-    stats = grad_norms_update(
-        grad_norms_init(ev.n_discrete), ev, psi, z, log_w, jnp.sum(g**2, axis=1)
-    )
+    wind = z[:, -1]
+    s = scale[d] * jnp.where(d == scale.shape[0] - 1, jnp.sqrt(1 + wind**2), 1.0)
+    g = s[:, None] * jax.random.normal(k_g, (episodes, 4))
+    stats = grad_norms_update(grad_norms_init(ev.n_discrete), ev, psi, z, jnp.sum(g**2, axis=1))
     return implied_proposal(ev, grad_norms_close(stats).log_mean)
 
 
 @pytest.mark.parametrize(
-    "ev, psi_flag, scale, closed_form",
+    "ev, psi_flag, scale, reported",
     [
-        # a flag, p = 0.01, E||g||^2 | rare = 100^2 E||g||^2 | normal: f* = p r / (p r + 1 - p)
-        (
-            Product(rare=Bernoulli(0.01), wind=WIND),
-            [0.0],
-            [1.0, 100.0],
-            [0.01 * 100 / (0.01 * 100 + 0.99)],
-        ),
-        # a categorical (0.9, 0.09, 0.01) with scales (1, 10, 100): f* proportional to p s
+        # a flag, p = 0.01, reported as f*(rare); a categorical (0.9, 0.09, 0.01), every value
+        (Product(rare=Bernoulli(0.01), wind=WIND), [0.0], [1.0, 100.0], slice(1, None)),
         (
             Product(kind=Categorical((0.9, 0.09, 0.01)), wind=WIND),
             [0.0, 0.0, 0.0],
             [1.0, 10.0, 100.0],
-            list(np.array([0.9, 0.9, 1.0]) / 2.8),
+            slice(None),
         ),
     ],
 )
-def test_online_fstar_estimate_converges_to_the_closed_form(ev, psi_flag, scale, closed_form):
-    """The estimate divides out the discrete part of the weight but keeps the continuous one:
-    with the wind drawn from its own proposal, E_f[w_wind^2] is a common factor of every A_d, so
-    f* is the closed form; keeping the whole weight w (or none) would move it."""
+def test_online_fstar_estimate_converges_to_the_closed_form(ev, psi_flag, scale, reported):
+    """f*(d) = p(d) sqrt(A_d) / normaliser with A_d = E_f[w_c^2 ||g||^2 | d] = 4 s_d^2 E_f[w_c^2
+    h_d(c)], h = 1 + c^2 for the last value and 1 otherwise. The discrete weight is divided out
+    and the wind's kept: with the whole weight, or none, the estimate moves by far more than its
+    s.e. (``se < 0.02`` below shows the power)."""
     psi = jnp.concatenate([jnp.asarray(psi_flag, jnp.float32), PSI_WIND])
+    plain, grown = _wind_moments()
+    p = np.asarray(ev.discrete_p())
+    moment = np.where(np.arange(p.size) == p.size - 1, grown, plain)
+    closed = p * np.sqrt(4 * np.asarray(scale) ** 2 * moment)
+    closed = (closed / closed.sum())[reported]
     keys = jax.random.split(jax.random.PRNGKey(3), SEEDS)
     run = jax.jit(jax.vmap(lambda k: _online_fstar(ev, psi, jnp.asarray(scale), k, 20_000)))
     fstar = np.asarray(run(keys))
     mean, se = fstar.mean(axis=0), fstar.std(axis=0, ddof=1) / np.sqrt(SEEDS)
-    assert np.all(np.abs(mean - closed_form) < 4 * se + 1e-6), (mean, closed_form, se)
-    assert np.all(se < 0.02), se  # the test has power: a wrong weight moves f* by more
+    assert np.all(np.abs(mean - closed) < 4 * se + 1e-6), (mean, closed, se)
+    assert np.all(se < 0.02), se
+
+
+def test_fstar_report_is_each_members_marginal_in_its_report_layout():
+    """A flag (first, varying fastest) and a categorical: the joint over the 2 x 3 combinations
+    reported as P(flag = 1) then the categorical's three marginals; a value with p = 0 gets
+    f* = 0 rather than NaN."""
+    ev = Product(flag=Bernoulli(0.3), kind=Categorical((0.5, 0.5, 0.0)))
+    assert ev.n_discrete == 6 and ev.fstar_names() == ("flag", "kind_0", "kind_1", "kind_2")
+    joint = jnp.asarray([0.1, 0.2, 0.05, 0.15, 0.3, 0.2])  # index = flag + 2 * kind
+    np.testing.assert_allclose(ev.fstar_report(joint), [0.55, 0.3, 0.2, 0.5], rtol=1e-6)
+    fstar = implied_proposal(ev, jnp.zeros(6).at[4:].set(jnp.nan))  # kind = 2 never seen
+    np.testing.assert_allclose(fstar, [0.3, 0.5, 0.5, 0.0], rtol=1e-6)
 
 
 def test_training_reports_the_implied_proposal_where_there_are_discrete_variables():

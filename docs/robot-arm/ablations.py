@@ -10,15 +10,20 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
+import jax
+import jax.numpy as jnp
 import numpy as np
 
 import offer
-from offer.checkpoint import evaluate_saved
+from offer.checkpoint import evaluate_saved, restore_params
+from offer.critics import Baseline, make_critic
 from offer.envs.robot_arm import RobotArm
 from offer.forgetting import forgetting_table
-from offer.policies import LinearGaussian
+from offer.primary import gradient_and_hessian
 from offer.report import arm_safe_line
 from offer.results import curves_of_results
+from offer.rollout import rollout_batch
+from offer.train import squared_norms
 
 NEAR_MISS = 20.0  # at most 20 per step (a hit costs 2000) within 0.3 of the wall
 
@@ -26,13 +31,7 @@ NEAR_MISS = 20.0  # at most 20 per step (a hit costs 2000) within 0.3 of the wal
 def separate_features() -> offer.Task:
     """(a) Far-wall and near-wall episodes have separate tile codings: nothing is shared."""
     task = offer.make("robot-arm")
-    features = replace(task.features, shared=False)
-    return replace(
-        task,
-        name="robot-arm-separate",
-        features=features,
-        policy=LinearGaussian(features.dim, 3, sigma=task.policy.sigma),
-    )
+    return replace(task, name="robot-arm-separate", features=replace(task.features, shared=False))
 
 
 def graded_penalty() -> offer.Task:
@@ -43,6 +42,39 @@ def graded_penalty() -> offer.Task:
         name="robot-arm-graded",
         env=RobotArm(replace(task.env.params, near_miss=NEAR_MISS), task.env.wall_from),
     )
+
+
+def gradient_norms(out: str | Path, algo: str = "offer", episodes: int = 200) -> list[dict]:
+    """Per run of a ``robot-arm`` results directory, at its final policy: the mean ||g_raw||^2
+    of far- and near-wall episodes (as Alg. 5 sees them, with the run's own baseline) and the
+    fraction of steps whose Gaussian mean is beyond 1 + 3 sigma (saturated: the action clip at
+    1 makes the step's outcome all but deterministic)."""
+    task = offer.make("robot-arm")
+    config = task.defaults
+    saved = restore_params(out, algo)
+    theta, state = jnp.asarray(saved["theta"]), saved["state"]
+    critic = make_critic(config, task.envvars.n_strata, task.env.max_steps, task.policy.dim)
+    rows = []
+    for run in range(theta.shape[0]):
+        baseline = Baseline(**{k: jnp.asarray(v[run]) for k, v in state["critic"].items()})
+        row = {"run": run}
+        for label, flag in (("far", 0.0), ("near", 1.0)):
+            keys = jax.random.split(jax.random.PRNGKey(run), episodes)
+            z = jnp.full((episodes, 1), flag)
+            owner = jnp.zeros(episodes, jnp.int32)
+            trajs = rollout_batch(keys, task, theta[run][None], z, owner)
+            strata = jax.vmap(task.envvars.stratum_index)(trajs.z)
+            u, q, _ = critic.advantages(baseline, trajs, strata)
+            g, _ = jax.vmap(gradient_and_hessian, (None, None, 0, 0, 0, None, None))(
+                task.policy, theta[run], trajs, u, q, config.gamma, None
+            )
+            saturated = jnp.abs(trajs.dist) > 1 + 3 * task.policy.sigma
+            row[f"g2_{label}"] = float(jnp.mean(squared_norms(g)))
+            row[f"saturated_{label}"] = float(
+                jnp.sum(saturated * trajs.mask[..., None]) / (3 * jnp.sum(trajs.mask))
+            )
+        rows.append(row)
+    return rows
 
 
 def table(sweep: str | Path) -> str:
@@ -63,7 +95,7 @@ def table(sweep: str | Path) -> str:
         for algo, c in curves_of_results(out).items():
             near = c.penalty_strata[:, :, 1]
             q = c.q[:, :, 0]
-            events = forgetting_table(c.episode, near, q, c.fstar[:, :, 0], line)
+            events = forgetting_table(c.episode, near, q, np.full(q.shape, np.nan), line)
             lost = sum(e["lost"] is not None for e in events)
             cells = [name.replace("--seed=0", ""), algo]
             for x in (c.penalty, c.penalty_strata[:, :, 0], near):
@@ -85,4 +117,7 @@ def table(sweep: str | Path) -> str:
 
 
 if __name__ == "__main__":
-    print(table(sys.argv[1]))
+    if len(sys.argv) == 3 and sys.argv[1] == "--gradients":  # a robot-arm results directory
+        print(json.dumps(gradient_norms(sys.argv[2]), indent=1))
+    else:
+        print(table(sys.argv[1]))

@@ -1,16 +1,17 @@
 """What training learned, kept: every run's final state as an orbax checkpoint, and loaders.
 
 ``<out>/params/<algo>/`` holds, for every run (a leading axis), the policy parameters
-``theta``, the proposal's parameters ``psi`` and the whole ``RunState`` of Alg. 3 (PRNG keys,
-H_M, Adam's state, the critic's state), written by ``orbax-checkpoint`` (atomic: a checkpoint
-is complete or absent). Loading needs only ``offer`` and the task: the results directory's
-``config.json`` names it (a built-in or registered name, or the ``file.py:function`` /
-``module:function`` it was loaded from).
+``theta``, the proposal's parameters ``psi`` and the ``RunState`` of Alg. 3 (PRNG keys, H_M,
+Adam's state, the critic's state; not the f* statistics, which only training uses), written by
+``orbax-checkpoint`` (atomic: a checkpoint is complete or absent). Loading needs only ``offer``
+and the task: the results directory's ``config.json`` names it (a built-in or registered name,
+or the ``file.py:function`` / ``module:function`` it was loaded from).
 """
 
 from __future__ import annotations
 
 import json
+import re
 import shutil
 import warnings
 from dataclasses import dataclass
@@ -33,18 +34,23 @@ def params_dir(out: str | Path, algo: str) -> Path:
 
 
 def _leaves(tree: Any) -> dict[str, Any]:
-    """The non-empty leaves of a tree by their position: orbax cannot save zero-size arrays
+    """The non-empty leaves of a tree, keyed by their paths: orbax cannot save zero-size arrays
     (a task without discrete variables has no f* statistics, say)."""
-    return {f"leaf{i}": x for i, x in enumerate(jax.tree.leaves(tree)) if np.size(x)}
+    return {
+        re.sub(r"\W+", "_", jax.tree_util.keystr(path)).strip("_"): x
+        for path, x in jax.tree_util.tree_flatten_with_path(tree)[0]
+        if np.size(x)
+    }
 
 
 def _refill(abstract: Any, stored: dict[str, Any]) -> Any:
     """The tree of ``abstract`` from ``_leaves``' dict, its zero-size leaves made anew."""
-    leaves, treedef = jax.tree.flatten(abstract)
-    return jax.tree.unflatten(
-        treedef,
-        [stored.get(f"leaf{i}", np.zeros(x.shape, x.dtype)) for i, x in enumerate(leaves)],
-    )
+    paths, treedef = jax.tree_util.tree_flatten_with_path(abstract)
+    leaves = []
+    for path, x in paths:
+        key = re.sub(r"\W+", "_", jax.tree_util.keystr(path)).strip("_")
+        leaves.append(stored[key] if np.prod(x.shape) else np.zeros(x.shape, x.dtype))
+    return jax.tree.unflatten(treedef, leaves)
 
 
 def save_params(out: str | Path, algo: str, state: Any) -> Path:
@@ -230,7 +236,8 @@ class CheckpointStore:
             return Snapshot(_refill(abstract_state, jax.device_get(restored.state)), points)
         if self.manager.all_steps():
             raise ValueError(
-                f"no usable checkpoint in {self.path} (every one is unreadable); "
+                f"no usable checkpoint in {self.path} (every one is unreadable: damaged, or "
+                "written by an older offer); "
                 "start the run again with --force"
             )
         return None

@@ -111,7 +111,7 @@ def plot_results(out: str | Path, figure: str | Path | None = None) -> Path:
                     steps[1:],
                     np.nanmean(fstar, axis=0),
                     linestyle="--",
-                    color="tab:red",
+                    color=plt.cm.Reds(0.9 - 0.5 * i / max(len(qs) - 1, 1)),
                     linewidth=1,
                     label=f"implied optimum f*({column[2:]})",
                 )

@@ -32,7 +32,7 @@ class Claim:
     figures: str  # our figures for the mean-based test
     holds: bool
     per_run: str  # the per-run test's figures: how many runs meet it, medians
-    per_run_holds: bool | None  # None where the claim is itself about the spread over runs
+    per_run_holds: bool | None  # None: a claim about the spread over runs, or too few runs
 
 
 @dataclass(frozen=True)
@@ -56,21 +56,29 @@ def _fmt(mean: float, se: float) -> str:
     return f"{mean:,.4g} ± {se:,.2g}"
 
 
-def _majority(meets: np.ndarray) -> bool:
+MIN_RUNS = 5  # with 4 runs or fewer even all of them cannot pass the per-run test
+
+
+def _majority(meets: np.ndarray) -> bool | None:
     """The per-run test: the fraction of runs that meet a claim exceeds 1/2 by more than 2
-    binomial standard errors (a sign test; 2 sqrt(1/4 / runs) = 1 / sqrt(runs))."""
+    binomial standard errors (a sign test; 2 sqrt(1/4 / runs) = 1 / sqrt(runs)); None (no
+    verdict) with fewer than ``MIN_RUNS`` runs."""
+    if meets.size < MIN_RUNS:
+        return None
     return bool(meets.mean() > 0.5 + 1.0 / np.sqrt(meets.size))
 
 
 def _count(meets: np.ndarray, what: str) -> str:
+    """'k of n runs <what>'."""
     return f"{int(meets.sum())} of {meets.size} runs {what}"
 
 
 def _lower(a: np.ndarray, b: np.ndarray) -> tuple[str, bool, str, bool]:
     """Whether a's final mean is below b's by more than 2 standard errors of the difference;
-    per run (the runs of both share their seeds), whether run r of a ends below run r of b."""
+    per run (the runs of both share their seeds), whether run r of a ends below run r of b
+    (the sign test drops ties)."""
     (ma, sa), (mb, sb) = _final(a), _final(b)
-    below = a[:, -1] < b[:, -1]
+    below = (a[:, -1] < b[:, -1])[a[:, -1] != b[:, -1]]
     medians = f"medians {np.median(a[:, -1]):,.4g} vs {np.median(b[:, -1]):,.4g}"
     return (
         f"{_fmt(ma, sa)} vs {_fmt(mb, sb)}",
@@ -85,7 +93,7 @@ def _improves(x: np.ndarray) -> tuple[str, bool, str, bool]:
     whether each run ends below where it started."""
     drop = x[:, 0] - x[:, -1]
     se = drop.std(ddof=1) / np.sqrt(len(drop))
-    fell = drop > 0
+    fell = drop[drop != 0] > 0
     return (
         f"{x[:, 0].mean():,.4g} -> {x[:, -1].mean():,.4g}",
         drop.mean() > 2 * se,
@@ -148,7 +156,7 @@ def _mountain_car_claims(target_q: float, aliased: bool):
                     mo - mp <= 2 * np.hypot(so, sp),
                     f"{_count(worse, 'worse')}; medians {np.median(normal_offer[:, -1]):,.4g} vs "
                     f"{np.median(normal_pg[:, -1]):,.4g}",
-                    not _majority(worse),
+                    None if _majority(worse) is None else not _majority(worse),
                 )
             )
         else:
@@ -285,31 +293,45 @@ def _helicopter_claims(task: Task, c: dict[str, Curves]) -> list[Claim]:
     return out
 
 
+def _fstar(task: Task, curves: Curves, name: str) -> np.ndarray:
+    """The implied optimum f* of a reported proposal probability, (runs, points); NaN for
+    results written before f* was measured."""
+    names = task.envvars.fstar_names()
+    if curves.fstar.shape[-1] != len(names):
+        return np.full(curves.penalty.shape, np.nan)
+    return curves.fstar[..., names.index(name)]
+
+
+def _nan_mean_se(x: np.ndarray) -> str:
+    """Mean ± s.e. over the finite entries (f* is NaN where an event was never seen)."""
+    x = x[np.isfinite(x)]
+    return _fmt(x.mean(), x.std(ddof=1) / np.sqrt(x.size)) if x.size > 1 else "—"
+
+
 def _fixed_point(task: Task, c: dict[str, Curves]) -> list[str]:
     """Alg. 5's fixed point: OFFER's learned q against the implied optimum f* at the end, and for
-    a single flag the RMS gradient-norm ratio that f* implies and the one the paper's q needs."""
+    a single flag the RMS gradient-norm ratio sqrt(A_1 / A_0) that f* implies and that q would."""
     names, offer = task.envvars.fstar_names(), c["offer"]
     if not names:
         return []
-    gaps = []
-    for i, name in enumerate(names):
-        gap = _q(task, offer, name)[:, -1] - offer.fstar[:, -1, i]
-        gaps.append(f"{name} {_fmt(gap.mean(), gap.std(ddof=1) / np.sqrt(gap.size))}")
+    gaps = [
+        f"{n} {_nan_mean_se(_q(task, offer, n)[:, -1] - _fstar(task, offer, n)[:, -1])}"
+        for n in names
+    ]
     lines = [
         "Alg. 5's fixed point, OFFER at the end: learned q minus implied optimum f* (mean ± s.e. "
-        "over runs): " + ", ".join(gaps) + "."
+        "over runs; f* from the last evaluation interval's episodes): " + ", ".join(gaps) + "."
     ]
     members = [task.envvars.members[n] for n in task.envvars.learned_discrete()]
-    if len(names) == 1 and isinstance(members[0], Bernoulli):
-        p, f = members[0].p, offer.fstar[:, -1, 0]
-        ratio = f * (1 - p) / ((1 - f) * p)  # sqrt(A_1 / A_0) from f* = p r / (p r + 1 - p)
-        q = _q(task, offer, names[0])[:, -1]
+    f = _fstar(task, offer, names[0])[:, -1]
+    if len(names) == 1 and isinstance(members[0], Bernoulli) and np.isfinite(f).any():
+        p, q = members[0].p, float(np.median(_q(task, offer, names[0])[:, -1]))
+        ratio = f * (1 - p) / ((1 - f) * p)  # from f* = p r / (p r + 1 - p)
         lines[0] += (
             f" The RMS gradient norm of {names[0]} episodes over the others' implied by f* "
-            f"(median over runs): {np.median(ratio):,.4g} (interquartile "
-            f"{np.percentile(ratio, 25):,.4g}-{np.percentile(ratio, 75):,.4g}); the learned "
-            f"median q {np.median(q):.3g} corresponds to "
-            f"{np.median(q) * (1 - p) / ((1 - np.median(q)) * p):,.4g}."
+            f"(median over runs): {np.nanmedian(ratio):,.4g} (interquartile "
+            f"{np.nanpercentile(ratio, 25):,.4g}-{np.nanpercentile(ratio, 75):,.4g}); the learned "
+            f"median q {q:.3g} would be optimal at {q * (1 - p) / ((1 - q) * p):,.4g}."
         )
     return lines + [""]
 
@@ -329,7 +351,11 @@ def _arm_extras(task: Task, c: dict[str, Curves], out: Path) -> list[str]:
     tables = {}
     for algo, cv in c.items():
         rows = forgetting_table(
-            cv.episode, cv.penalty_strata[..., near], _q(task, cv, "near"), cv.fstar[..., 0], line
+            cv.episode,
+            cv.penalty_strata[..., near],
+            _q(task, cv, "near"),
+            _fstar(task, cv, "near"),
+            line,
         )
         tables[algo] = rows
         ever = [r for r in rows if r["first_safe"] is not None]
@@ -421,23 +447,25 @@ def _summary_rows(task: Task, c: dict[str, Curves]) -> list[str]:
     columns = [("combined", lambda cv: cv.penalty)]
     columns += [(s, lambda cv, s=s: _stratum(task, cv, s)) for s in show]
     columns += [(f"q {n}", lambda cv, n=n: _q(task, cv, n)) for n in qs]
-    columns += [(f"f* {n}", lambda cv, i=i: cv.fstar[..., i]) for i, n in enumerate(fstars)]
+    columns += [(f"f* {n}", lambda cv, n=n: _fstar(task, cv, n)) for n in fstars]
+    tables = (
+        ("mean ± s.e.", lambda x: _fmt(*_final(x))),
+        ("median", lambda x: f"{np.median(x[:, -1]):,.4g}"),
+    )
     rows = []
-    for title, value in (("mean ± s.e.", _final), ("median", lambda x: float(np.median(x[:, -1])))):
+    for title, cell in tables:
         head = [f"algo ({title} over runs)"] + [name for name, _ in columns]
         rows += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
         for algo, curves in c.items():
-            cells = [algo]
-            for _, column in columns:
-                x = column(curves)
-                cells.append(_fmt(*value(x)) if title != "median" else f"{value(x):,.4g}")
+            cells = [algo] + [cell(column(curves)) for _, column in columns]
             rows.append("| " + " | ".join(cells) + " |")
         rows.append("")
     return rows[:-1]
 
 
-def _verdict(holds: bool) -> str:
-    return "yes" if holds else "**no**"
+def _verdict(holds: bool | None) -> str:
+    """A claim test's verdict in the report's table ('—': no verdict)."""
+    return "—" if holds is None else "yes" if holds else "**no**"
 
 
 def reproduce(
@@ -471,15 +499,17 @@ def reproduce(
         f"{'Quick budget' if quick else 'Default budget'}: {runs} runs per algorithm, seed "
         f"{seed}. Final values are mean ± standard error over runs on the original MDP "
         "(lower is better), then their medians over runs. A claim holds when its stated test "
-        "passes. Each claim is tested twice: on the mean over runs (the paper's test: 'all "
-        "results are averaged over 48 runs', and Figure 1 plots averages), and run by run, where "
+        "passes. Each claim is tested on the mean over runs (the paper's test: 'all "
+        "results are averaged over 48 runs', and Figure 1 plots averages) and, unless it is about "
+        "the spread over runs, run by run, where "
         "it holds when the fraction of runs that meet it exceeds 1/2 by more than 2 binomial "
         "standard errors (a sign test; paired by seed where OFFER is compared with PG). The "
         "per-run view shows how the mean arises: the right-hand plot of each panel's figure "
         "has every run's final penalties. f* is the proposal that minimises trace C for the "
-        "current policy, implied by each run's E||g_raw||^2 per event in its last evaluation "
-        "interval "
-        "(docs/design.md s.5.1): where the learned q equals f*, Alg. 5 is at its fixed point.",
+        "current policy, implied by each run's mean w_c^2 ||g_raw||^2 per event over its last "
+        "evaluation interval "
+        "(docs/design.md s.5.1): where the learned q equals f*, Alg. 5 is at its fixed point "
+        "(over short intervals heavy-tailed gradient norms bias f* of a rare event low).",
         "",
     ]
     total_start = time.perf_counter()
@@ -518,7 +548,7 @@ def reproduce(
         for claim in panel.claims(task, curves):
             lines.append(
                 f"| {claim.text} | {claim.figures} | {_verdict(claim.holds)} | {claim.per_run} | "
-                f"{'—' if claim.per_run_holds is None else _verdict(claim.per_run_holds)} |"
+                f"{_verdict(claim.per_run_holds)} |"
             )
         lines.append("")
         lines += _fixed_point(task, curves)

@@ -9,7 +9,8 @@ The proposal's fixed point is measured alongside (``GradNorms``): trace C = sum_
 A_d over the combinations d of the learned discrete variables, with A_d = E_f[w_c^2 ||g_raw||^2 |
 d] and w_c the weight's part from the other (continuous) variables, is minimised by
 f*(d) = p(d) sqrt(A_d) / sum_d' p(d') sqrt(A_d') (Owen 2013, ch. 9). A_d is estimated per run
-as the mean over each chunk's episodes of d, kept in log space (the helicopter's ||g_raw||^2
+as the mean over each chunk's episodes of d (a d not seen in a chunk keeps its last estimate),
+kept in log space (the helicopter's ||g_raw||^2
 exceeds float32's range).
 """
 
@@ -57,25 +58,21 @@ def grad_norms_close(stats: GradNorms) -> GradNorms:
 
 
 def grad_norms_update(
-    stats: GradNorms,
-    envvars: Product,
-    psi: jax.Array,
-    z: jax.Array,
-    log_w: jax.Array,
-    g_sqnorm: jax.Array,
+    stats: GradNorms, envvars: Product, psi: jax.Array, z: jax.Array, g_sqnorm: jax.Array
 ) -> GradNorms:
-    """Add a batch of episodes (z, log w, ||g_raw||^2): w_c = w / w_d, w_d = p(d) / f_psi(d)."""
+    """Add a batch of episodes (z, ||g_raw||^2) with their continuous weights w_c under psi."""
     d = jax.vmap(envvars.discrete_index)(z)
-    log_w_d = jax.vmap(envvars.discrete_log_w, (None, 0))(psi, z)
-    return grad_norms_add(stats, d, 2 * (log_w - log_w_d) + jnp.log(g_sqnorm))
+    log_w_c = jax.vmap(envvars.continuous_log_w, (None, 0))(psi, z)
+    return grad_norms_add(stats, d, 2 * log_w_c + jnp.log(g_sqnorm))
 
 
 def implied_proposal(envvars: Product, log_mean: jax.Array) -> jax.Array:
     """f*(d) = p(d) sqrt(A_d) / normaliser from log A_d, reported per variable (``fstar_names``)."""
     if not envvars.n_discrete:
         return jnp.zeros((0,), jnp.float32)
-    log_p = jnp.log(jnp.asarray(envvars.discrete_p(), jnp.float32))
-    return envvars.fstar_report(jax.nn.softmax(log_p + 0.5 * log_mean))
+    p = jnp.asarray(envvars.discrete_p(), jnp.float32)
+    logits = jnp.where(p > 0, jnp.log(p) + 0.5 * log_mean, -jnp.inf)  # p(d) = 0: f*(d) = 0
+    return envvars.fstar_report(jax.nn.softmax(logits))
 
 
 def trace_cov_grad(w: jax.Array, g_sqnorm: jax.Array, grad_log_f: jax.Array) -> jax.Array:

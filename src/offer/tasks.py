@@ -291,7 +291,14 @@ def _mountain_car_4feature() -> Task:
 
 
 def _robot_arm() -> Task:
-    """Figure 1d: a three-joint arm; the wall is usually far, near with probability 0.02."""
+    """Figure 1d: a three-joint arm; the wall is usually far, near with probability 0.02.
+
+    Faithful defaults (the paper does not give the arm's features; q_min is ours). Recommended
+    where the paper is silent (docs/robot-arm/README.md, 48 runs each): 8 of OFFER's 48 runs
+    learn the near wall and lose it (shared tile weights, saturated actions); separate far and
+    near features (``ModulatedTileCoding(shared=False)``) or a floor ``q_min = 0.2`` on P(near)
+    leave 1 lost run, at no cost on the far wall.
+    """
     pr = RobotArmParams()
     tiling = TileCoding(low=pr.low, high=pr.high, tiles=5, tilings=4)
     features = ModulatedTileCoding(tiling, mod_index=3, mod_low=pr.wall_near, mod_high=pr.wall_far)

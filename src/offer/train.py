@@ -136,7 +136,6 @@ def make_train(task: Task, config: Config, chunk_length: int | None = None) -> T
         u, q, critic_state = critic.advantages(state.critic, trajs, strata)
         log_p = jax.vmap(envvars.log_p)(trajs.z)
         log_f = jax.vmap(envvars.log_f, (None, 0))(state.psi, trajs.z)
-        log_w = log_p - log_f if offer else jnp.zeros_like(log_p)
         w = importance_weight(log_p, log_f) if offer else jnp.ones_like(log_p)
         g_raw, h_raw = jax.vmap(gradient_and_hessian, (None, None, 0, 0, 0, None, None))(
             policy, state.theta, trajs, u, q, config.gamma, primary.curvature
@@ -148,7 +147,7 @@ def make_train(task: Task, config: Config, chunk_length: int | None = None) -> T
         g_sqnorm = squared_norms(g_raw)
         grad_norms = state.grad_norms
         if envvars.n_discrete:
-            grad_norms = grad_norms_update(grad_norms, envvars, state.psi, trajs.z, log_w, g_sqnorm)
+            grad_norms = grad_norms_update(grad_norms, envvars, state.psi, trajs.z, g_sqnorm)
         psi, opt_state = state.psi, state.opt_state
         if offer:
             grad_log_f = jax.vmap(envvars.grad_log_f, (None, 0))(psi, trajs.z)

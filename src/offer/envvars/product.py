@@ -213,7 +213,7 @@ class Product:
             members[name] = Uncontrolled(flag) if isinstance(member, Uncontrolled) else flag
         return Product(**members)
 
-    # --- the learned discrete variables, for the implied optimal proposal f* (Eq. 7) ----------
+    # --- the learned discrete variables, for the implied optimal proposal f* (s.5.1) ----------
 
     def learned_discrete(self) -> list[str]:
         """The discrete members with a learned proposal (not continuous, not uncontrolled)."""
@@ -234,12 +234,16 @@ class Product:
             stride *= self.members[n].n_strata
         return index
 
-    def discrete_log_w(self, psi: jax.Array, z: jax.Array) -> jax.Array:
-        """log p(d) - log f_psi(d) of z's learned discrete values d: the weight's discrete part."""
+    def continuous_log_w(self, psi: jax.Array, z: jax.Array) -> jax.Array:
+        """log w_c = log p - log f_psi of every variable but the learned discrete ones."""
+        learned = set(self.learned_discrete())
         return sum(
-            self.members[n].log_p(z[self._z[n]])
-            - self.members[n].log_f(psi[self._psi[n]], z[self._z[n]])
-            for n in self.learned_discrete()
+            (
+                m.log_p(z[self._z[n]]) - m.log_f(psi[self._psi[n]], z[self._z[n]])
+                for n, m in self.members.items()
+                if n not in learned
+            ),
+            jnp.zeros(()),
         )
 
     def discrete_p(self) -> np.ndarray:
