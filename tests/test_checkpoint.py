@@ -60,6 +60,7 @@ def test_loaded_policy_acts_like_the_task_policy(arm_results):
     np.testing.assert_allclose(policy.dist(obs), mean, rtol=1e-6)
 
 
+@pytest.mark.slow
 def test_a_task_file_is_loaded_from_the_record(tmp_path):
     spec = "tests.test_user_tasks:walk_task"
     out = tmp_path / "walk"

@@ -57,6 +57,7 @@ def test_more_episodes_and_refusals(arm, capsys):
     assert "Traceback" not in err and "unknown environment variable" in err
 
 
+@pytest.mark.slow
 def test_the_runs_own_p_is_the_default(tmp_path):
     out = tmp_path / "p03"
     args = ["run", "robot-arm", "--runs", "2", "--episodes", "20", "--eval-every", "20"]

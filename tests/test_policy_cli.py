@@ -48,6 +48,7 @@ def test_rerun_from_the_record_gives_the_same_curves(mlp_run, tmp_path):
     assert (out / "curves.csv").read_text() == (mlp_run / "curves.csv").read_text()
 
 
+@pytest.mark.slow
 def test_an_interrupted_network_run_resumes_to_the_same_numbers(mlp_run, tmp_path, monkeypatch):
     out = tmp_path / "stopped"
 

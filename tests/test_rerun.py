@@ -18,6 +18,7 @@ def first(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 def test_a_record_reproduces_its_run_exactly(first, tmp_path):
     again = tmp_path / "again"
     assert main(["run", "--config", str(first / "config.json"), "--out", str(again)]) == 0

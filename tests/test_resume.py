@@ -73,7 +73,10 @@ def resume(out: Path) -> subprocess.CompletedProcess:
 
 @pytest.mark.parametrize(
     ("sig", "code"),
-    [(signal.SIGTERM, 143), pytest.param(signal.SIGINT, 130, marks=pytest.mark.slow)],
+    [
+        pytest.param(signal.SIGTERM, 143, marks=pytest.mark.slow),
+        pytest.param(signal.SIGINT, 130, marks=pytest.mark.slow),
+    ],
 )
 def test_a_signal_saves_the_points_so_far_and_resume_finishes_the_run(
     uninterrupted, tmp_path, sig, code
@@ -113,6 +116,7 @@ def test_kill_9_then_resume_gives_the_uninterrupted_run_bit_for_bit(
     assert same_params(out, uninterrupted)
 
 
+@pytest.mark.slow
 def test_a_corrupted_checkpoint_is_skipped(uninterrupted, tmp_path):
     out = tmp_path / "res"
     proc = start(out)
@@ -173,6 +177,7 @@ def test_a_forced_new_run_leaves_nothing_of_the_old_one(uninterrupted, tmp_path)
     assert not (out / "params").exists() and not (out / "checkpoints" / "pg").exists()
 
 
+@pytest.mark.slow
 def test_a_task_without_discrete_variables_resumes_to_the_uninterrupted_run(tmp_path):
     """robot-arm-continuous has no f* statistics (zero-size arrays, which orbax cannot save):
     stopped after two chunks and resumed, it gives the uninterrupted run's curves and state."""

@@ -138,6 +138,7 @@ def test_fstar_report_is_each_members_marginal_in_its_report_layout():
     np.testing.assert_allclose(fstar, [0.3, 0.5, 0.5, 0.0], rtol=1e-6)
 
 
+@pytest.mark.slow
 def test_training_reports_the_implied_proposal_where_there_are_discrete_variables():
     """curves' fstar has a column per discrete report name (none for a Normal wall), NaN at the
     initial evaluation (nothing seen) and a distribution after a chunk."""

@@ -51,6 +51,7 @@ def test_offer_moves_the_proposal_towards_rare_events(short_task):
     assert np.all(curves.q[:, -1, 0] > 0.5)
 
 
+@pytest.mark.slow
 def test_any_episode_count_ends_with_an_evaluation(short_task):
     """episodes need not be a multiple of eval_every: the last evaluation is at the end, and the
     points before it are those of a run with a multiple (the same seed, the same numbers)."""
