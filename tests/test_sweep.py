@@ -190,6 +190,9 @@ def test_compare_reads_plain_results_directories(tmp_path, capsys):
     summary = json.loads((tmp_path / "a" / "summary.json").read_text())
     row = next(r for r in rows if r["cell"] == "a" and r["algo"] == "pg")
     assert float(row["penalty_mean"]) == pytest.approx(summary["pg"]["penalty"]["mean"])
+    assert float(row["penalty_median"]) == pytest.approx(summary["pg"]["penalty"]["median"])
+    table = (tmp_path / "c" / "compare.md").read_text()
+    assert f"(median {summary['pg']['penalty']['median']:,.4g})" in table
     assert (tmp_path / "c" / "compare.png").stat().st_size > 10_000
     assert main(["compare", str(tmp_path / "nothing")]) == 2
     assert "holds neither results" in capsys.readouterr().err

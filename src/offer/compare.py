@@ -64,6 +64,8 @@ def rows_of(directories: list[str | Path]) -> list[dict[str, Any]]:
                 for key, value in s.items():
                     if key.startswith(("penalty", "q_")):
                         row[f"{key}_mean"], row[f"{key}_se"] = value["mean"], value["se"]
+                    if key.startswith("penalty"):  # results from before medians have none
+                        row[f"{key}_median"] = value.get("median", math.nan)
                 rows.append(row)
     return sorted(rows, key=lambda r: (r["task"], r["penalty_mean"]))
 
@@ -76,6 +78,12 @@ def _short(cell: str, task: str) -> str:
 
 def _fmt(mean: float, se: float) -> str:
     return f"{mean:,.4g} ± {se:,.2g}"
+
+
+def _penalty(r: dict[str, Any], key: str) -> str:
+    """A final penalty over runs: mean ± s.e. and, where known, the median."""
+    text, median = _fmt(r[f"{key}_mean"], r[f"{key}_se"]), r.get(f"{key}_median", math.nan)
+    return text if math.isnan(median) else f"{text} (median {median:,.4g})"
 
 
 def table(rows: list[dict[str, Any]]) -> str:
@@ -92,8 +100,8 @@ def table(rows: list[dict[str, Any]]) -> str:
         head = ["cell", "algo", "penalty", *strata, *qs, "episodes", "env steps / run", "wall s"]
         lines += [f"## {task}", "", "| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
         for r in mine:
-            cells = [r["cell"], r["algo"], _fmt(r["penalty_mean"], r["penalty_se"])]
-            cells += [_fmt(r[f"penalty_{s}_mean"], r[f"penalty_{s}_se"]) for s in strata]
+            cells = [r["cell"], r["algo"], _penalty(r, "penalty")]
+            cells += [_penalty(r, f"penalty_{s}") for s in strata]
             cells += [f"{r[f'{q}_mean']:.3g}" for q in qs]
             done = f"{r['episodes']:,}"
             if r["episodes"] < r["episodes_planned"]:
