@@ -138,7 +138,13 @@ def test_reproduce_quick_writes_every_file_of_the_report(tmp_path, capsys):
         for name in ("config.json", "curves.csv", "summary.json", "figure.png"):
             assert (out / f"panel-{letter}" / name).stat().st_size > 0
         assert f"`{task}`" in report and f"](panel-{letter}.png)" in report
-    assert report.count("| offer |") == 6 and report.count("| pg |") == 6
+    # per panel a table of means and one of medians, each with a row per algorithm, then the
+    # claims tested both ways; the arm's forgetting table has a row per algorithm too
+    assert report.count("| algo (mean ± s.e. over runs) |") == 6
+    assert report.count("| algo (median over runs) |") == 6
+    assert report.count("| claim (and our test on the mean) |") == 6
+    assert report.count("| offer |") == 2 * 6 + 1 and report.count("| pg |") == 2 * 6 + 1
+    assert "| algo | safe at the end | ever safe | lost |" in report
     assert (out / "panel-f" / "episode.png").stat().st_size > 0
     assert "](panel-f/episode.png)" in report and "| OFFER |" in report
     assert "Total wall time" in report
