@@ -10,8 +10,7 @@ A_d over the combinations d of the learned discrete variables, with A_d = E_f[w_
 d] and w_c the weight's part from the other (continuous) variables, is minimised by
 f*(d) = p(d) sqrt(A_d) / sum_d' p(d') sqrt(A_d') (Owen 2013, ch. 9). A_d is estimated per run
 as the mean over each chunk's episodes of d (a d not seen in a chunk keeps its last estimate),
-kept in log space (the helicopter's ||g_raw||^2
-exceeds float32's range).
+kept in log space (the helicopter's ||g_raw||^2 exceeds float32's range).
 """
 
 from __future__ import annotations

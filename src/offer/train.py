@@ -55,7 +55,7 @@ class RunState(NamedTuple):
     opt_state: optax.OptState
     critic: Any  # the critic's state: Alg. 1's baseline or Alg. 2's weights
     env_steps: jax.Array
-    grad_norms: GradNorms  # E||g_raw||^2 per discrete combination, for f* (secondary.py)
+    grad_norms: GradNorms  # E[w_c^2 ||g_raw||^2] per discrete combination, for f* (secondary)
 
 
 class EvalPoint(NamedTuple):
