@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 import offer
-from offer.checkpoint import restore_params
 from offer.cli import main
+from offer.experiment.checkpoint import restore_params
 
 ARGS = ["--runs", "3", "--episodes", "30", "--eval-every", "20", "--eval-episodes", "2"]
 

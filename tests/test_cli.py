@@ -161,7 +161,7 @@ def test_unusable_output_directory_is_refused_before_training(tmp_path, capsys):
 
 
 def test_reproduce_force_replaces_only_its_own_files(tmp_path):
-    from offer.report import reproduce
+    from offer.studies.reproduce import reproduce
 
     out = tmp_path / "report"
     (out / "panel-a").mkdir(parents=True)
@@ -173,3 +173,38 @@ def test_reproduce_force_replaces_only_its_own_files(tmp_path):
     reproduce(out, force=True, panels=())
     assert not (out / "panel-a").exists() and not (out / "panel-b.png").exists()
     assert (out / "notes.txt").read_text() == "mine" and (out / "report.md").exists()
+
+
+def test_reproduce_lean_keeps_what_a_reader_needs(tmp_path, monkeypatch):
+    """--lean: each panel's record, curves and summary and its figure once; no resume
+    checkpoints, no final parameters (docs/reproduction commits what --lean writes)."""
+    from offer.studies import reproduce as study
+
+    tiny = {"runs": 2, "episodes": 20, "eval_every": 10, "eval_episodes": 2}
+    monkeypatch.setattr(study, "QUICK", tiny)
+    monkeypatch.setattr(study, "PANELS", study.PANELS[:1])
+    full, lean = tmp_path / "full", tmp_path / "lean"
+    study.reproduce(full, quick=True, panels=study.PANELS)
+    study.reproduce(lean, quick=True, panels=study.PANELS, lean=True)
+    assert {p.name for p in (full / "panel-a").iterdir()} >= {"checkpoints", "params", "figure.png"}
+    kept = {p.name for p in (lean / "panel-a").iterdir()}
+    assert kept == {"config.json", "run.json", "curves.csv", "summary.json"}
+    assert (lean / "panel-a.png").stat().st_size > 10_000
+    for name in kept - {"config.json", "run.json"}:  # the same numbers either way
+        assert (lean / "panel-a" / name).read_bytes() == (full / "panel-a" / name).read_bytes()
+    assert main(["plot", str(lean / "panel-a")]) == 0  # what is kept still plots
+
+
+def test_a_bug_is_not_reported_as_bad_input(monkeypatch):
+    """Exit status 2 is for InputError alone: any other exception propagates (a traceback)."""
+    from offer.cli import plot
+
+    def broken(args):
+        raise ZeroDivisionError("a bug")
+
+    monkeypatch.setattr(plot, "plot_results", lambda *a: broken(a))
+    with pytest.raises(ZeroDivisionError):
+        main(["plot", "anywhere"])
+    monkeypatch.setattr(plot, "plot_results", lambda *a: (_ for _ in ()).throw(OSError("disk")))
+    with pytest.raises(OSError, match="disk"):
+        main(["plot", "anywhere"])

@@ -5,8 +5,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from offer.critics import critic_ac, critic_reinforce, returns_to_go
-from offer.rollout import Trajectory
+from offer.core.critics import critic_ac, critic_reinforce, returns_to_go
+from offer.core.rollout import Trajectory
 
 N = 6  # states 0..5; from s the episode takes N - s steps, each with penalty 1
 

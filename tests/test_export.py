@@ -2,7 +2,8 @@
 
 import math
 import warnings
-from dataclasses import replace
+from dataclasses import dataclass, replace
+from typing import NamedTuple
 
 import gymnasium
 import jax
@@ -13,7 +14,8 @@ from gymnasium.utils.env_checker import check_env
 
 import offer
 from offer.adapters.export import GYMNASIUM_IDS, OfferEnv, register_envs, to_gymnasium
-from offer.config import ConfigError
+from offer.core.config import ConfigError
+from offer.core.task import NO_CAP, Environment, HostEnvironment
 from offer.envvars import Bernoulli, Product
 
 # check_env's warnings that say nothing about our env: no spec (built without gymnasium.make),
@@ -202,9 +204,11 @@ def test_bad_continuous_value_and_bad_construction():
         env.step(3)
 
 
-class HostEnv:
-    host = True
+class HostEnv(HostEnvironment):
     max_steps = 10
+
+    def observation_length(self):
+        return 3
 
     def rollout_batch(self, *args):
         raise NotImplementedError
@@ -212,7 +216,7 @@ class HostEnv:
 
 def test_host_environment_is_refused():
     task = replace(offer.make("mountain-car-unaliased"), env=HostEnv())
-    with pytest.raises(ConfigError, match=r"host environment \(env.host = True"):
+    with pytest.raises(ConfigError, match=r"host environment \(a HostEnvironment"):
         to_gymnasium(task)
 
 
@@ -337,3 +341,79 @@ def test_tasks_with_a_network_policy_keep_their_spaces(name):
     linear, network = to_gymnasium(offer.make(name)), to_gymnasium(offer.with_mlp(offer.make(name)))
     assert network.action_space == linear.action_space
     assert network.observation_space == linear.observation_space
+
+
+class CorridorState(NamedTuple):
+    x: jax.Array
+    t: jax.Array
+    done: jax.Array
+
+
+@dataclass(frozen=True)
+class Corridor(Environment):
+    """A new environment class: walk right to x >= 1 within ``cap`` steps; the wind z pushes."""
+
+    cap: int = 5
+
+    @property
+    def max_steps(self):
+        return self.cap
+
+    def reset(self, key, z):
+        return CorridorState(jnp.zeros(()), jnp.zeros((), jnp.int32), jnp.array(False))
+
+    def observation(self, state):
+        return jnp.stack([state.x, state.t / self.cap])
+
+    def step(self, key, state, action):
+        x = state.x + 0.5 * jnp.clip(action[0], -1.0, 1.0)
+        t = state.t + 1
+        done = (x >= 1.0) | (t >= self.cap)
+        return CorridorState(x, t, done), 1.0 - (x >= 1.0), done
+
+    def observation_bounds(self, size):
+        return np.array([-10.0, 0.0]), np.array([10.0, 1.0])
+
+    def action_bounds(self, n):
+        return np.full(n, -1.0), np.full(n, 1.0)
+
+    def terminates(self, key, state, action):
+        return replace(self, cap=NO_CAP).step(key, state, action)[2]
+
+
+def test_a_new_environment_class_is_exported_by_what_it_answers():
+    """A class export.py has never heard of: its bounds and its own termination are used."""
+    feats = offer.features.Linear(center=(0.0, 0.0), scale=(1.0, 1.0))
+    task = offer.Task(
+        name="corridor",
+        env=Corridor(),
+        envvars=Product(wind=Bernoulli(0.1)),
+        features=feats,
+        policy=offer.policies.LinearGaussian(feats.dim, 1, sigma=0.1),
+    )
+    env = to_gymnasium(task)
+    assert env.observation_space == gymnasium.spaces.Box(
+        np.array([-10.0, 0.0], np.float32), np.array([10.0, 1.0], np.float32), (2,), np.float32
+    )
+    assert env.action_space == gymnasium.spaces.Box(-1.0, 1.0, (1,), np.float32)
+    run_check_env(to_gymnasium(task))
+    # reaching the goal on the very last (5th) step is the env's own end, not the cap's
+    env.reset(seed=0)
+    for _ in range(4):
+        assert env.step(np.array([0.3]))[2:4] == (False, False)
+    _, reward, terminated, truncated, _ = env.step(np.array([1.0]))
+    assert (reward, terminated, truncated) == (0.0, True, False)
+
+    # the same env without the Environment base: unbounded spaces, the cap truncates
+    @dataclass(frozen=True)
+    class Bare:
+        cap: int = 5
+        max_steps = property(Corridor.max_steps.fget)
+        reset, observation, step = Corridor.reset, Corridor.observation, Corridor.step
+
+    bare = to_gymnasium(replace(task, env=Bare()))
+    assert np.all(np.isinf(bare.observation_space.low)) and np.all(np.isinf(bare.action_space.high))
+    bare.reset(seed=0)
+    for _ in range(4):
+        bare.step(np.array([0.3]))
+    assert bare.step(np.array([1.0]))[2:4] == (False, True)

@@ -16,6 +16,7 @@ import pytest
 import scipy.special
 import scipy.stats
 
+from offer.core.secondary import secondary_optimisation, trace_cov_grad
 from offer.envvars import (
     MAX_STRATA,
     Bernoulli,
@@ -25,7 +26,6 @@ from offer.envvars import (
     Product,
     importance_weight,
 )
-from offer.secondary import secondary_optimisation, trace_cov_grad
 
 CAT = Categorical((0.7, 0.2, 0.1))
 NORMAL = Normal(0.5, 2.0, shape=(3,))

@@ -2,7 +2,7 @@
 
 import numpy as np
 
-from offer.forgetting import SafetyEvents, forgetting_table, safety_events
+from offer.studies.forgetting import SafetyEvents, forgetting_table, safety_events
 
 LINE = 200.0
 

@@ -9,8 +9,9 @@ import pytest
 import offer
 from offer.adapters import gymnasium as gymnasium_task
 from offer.adapters.gymnasium_adapter import GymnasiumEnv
+from offer.core.rollout import episode_noise
+from offer.core.task import is_host
 from offer.envvars import Bernoulli, Normal, Product
-from offer.rollout import episode_noise
 
 
 def set_force(env, z):
@@ -69,7 +70,7 @@ def cartpole_task(**kwargs):
 
 def test_cartpole_transitions_equal_stepping_by_hand():
     task = cartpole_task()
-    assert task.env.host and task.env.max_steps == 500
+    assert is_host(task.env) and task.env.max_steps == 500
     keys = jax.random.split(jax.random.PRNGKey(1), 6)
     z = jnp.array([[0.0], [1.0], [0.0], [1.0], [1.0], [0.0]])
     theta = random_theta(task, 3, 1.0)
@@ -311,6 +312,6 @@ def test_bad_inputs_are_config_errors():
 
 def test_the_env_is_a_frozen_host_env():
     task = cartpole_task()
-    assert isinstance(task.env, GymnasiumEnv) and task.env.host is True
+    assert isinstance(task.env, GymnasiumEnv) and is_host(task.env)
     with pytest.raises(AttributeError):
         task.env.max_steps = 3

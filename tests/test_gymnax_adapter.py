@@ -9,8 +9,8 @@ pytest.importorskip("gymnax")
 import gymnax  # noqa: E402
 
 import offer  # noqa: E402
+from offer.core.rollout import episode_noise, rollout  # noqa: E402
 from offer.envvars import Bernoulli, Categorical, Normal, Product  # noqa: E402
-from offer.rollout import episode_noise, rollout  # noqa: E402
 
 Z = Product(gust=Bernoulli(0.01), payload=Categorical((0.7, 0.2, 0.1)), wind=Normal(0.0, 1.0))
 

@@ -10,7 +10,9 @@ import pytest
 from jax.flatten_util import ravel_pytree
 
 import offer
-from offer.critics import critic_reinforce
+from offer.core.critics import critic_reinforce
+from offer.core.primary import gradient_and_hessian
+from offer.core.rollout import rollout
 from offer.envs.helicopter import (
     BASELINE_GAINS,
     Gust,
@@ -21,8 +23,6 @@ from offer.envs.helicopter import (
 )
 from offer.envvars import importance_weight
 from offer.policies import LinearGaussian
-from offer.primary import gradient_and_hessian
-from offer.rollout import rollout
 
 
 @pytest.fixture(scope="module")
@@ -53,8 +53,8 @@ def test_the_policy_starts_at_the_baseline_controller(gust_task):
 
 
 def test_a_gust_without_its_flag_in_z_is_refused(gust_task):
+    from offer.core.task import TaskError
     from offer.envvars import Normal, Product
-    from offer.tasks import TaskError
 
     with pytest.raises(TaskError, match="needs z of 3 entries"):
         dataclasses.replace(gust_task, envvars=Product(wind=Normal(0.0, 0.2, shape=(2,))))
@@ -243,7 +243,7 @@ def test_the_weighted_gradient_is_unbiased_on_wind_and_gust(gust_task):
 
 def test_euler_angles_of_single_axis_rotations():
     from offer.envs.helicopter import quat_from_rotation
-    from offer.helicopter_study import euler_degrees
+    from offer.studies.helicopter import euler_degrees
 
     for axis in range(3):
         for degrees in (-25.0, 10.0, 40.0):
@@ -257,7 +257,7 @@ def test_crashes_are_counted_per_stratum(gust_task):
     """``ended_early``: with theta = 0 (all controls 0, so no collective) the helicopter falls
     (w passes 5 m/s on step 6, the reference's figure) and crashes in every episode; the
     baseline controller never does in calm air."""
-    from offer.helicopter_study import final_strata
+    from offer.studies.helicopter import final_strata
 
     task = dataclasses.replace(gust_task, env=Helicopter(HelicopterParams(max_steps=100)))
     start = task.policy.init(None)
@@ -270,7 +270,7 @@ def test_crashes_are_counted_per_stratum(gust_task):
 
 @pytest.mark.slow
 def test_a_traced_episode_follows_the_environment(gust_task, tmp_path):
-    from offer.helicopter_study import plot_episodes, trace_episode
+    from offer.studies.helicopter import plot_episodes, trace_episode
 
     task, theta = gust_task, gust_task.policy.init(None)
     z, key = jnp.asarray([0.2, -0.1, 1.0]), jax.random.PRNGKey(4)
@@ -293,7 +293,7 @@ def test_the_study_of_a_results_directory(tmp_path):
     """``offer run helicopter-gust`` (tiny budget), then the study: a row per policy with crash
     rates per stratum, the rendering, and a clear error for a task without gusts."""
     from offer.cli import main
-    from offer.helicopter_study import study_dir
+    from offer.studies.helicopter import study_dir
 
     out = tmp_path / "heli"
     flags = ["--runs", "2", "--episodes", "2", "--eval-every", "2", "--eval-episodes", "2"]

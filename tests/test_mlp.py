@@ -1,4 +1,4 @@
-"""Neural policies and the policy interface (docs/design.md s.11).
+"""Neural policies and the policy interface (docs/design.md s.10).
 
 Oracles: the sparse closed forms of the linear softmax (a network with no hidden layer on
 one-hot tile features is that policy), the information identity E_a[(grad log pi)^2] =
@@ -17,10 +17,10 @@ from jax.flatten_util import ravel_pytree
 from jax.test_util import check_grads
 
 import offer
+from offer.core.rollout import Trajectory, rollout
 from offer.envvars import Bernoulli, Product
 from offer.features import Raw
 from offer.policies import MLP, Discrete, Gaussian, LinearGaussian, LinearSoftmax, Policy
-from offer.rollout import Trajectory, rollout
 
 STEPS = 7
 
@@ -277,7 +277,7 @@ def test_running_normalisation_matches_numpy():
 
 
 def test_adam_first_step_is_lr_times_the_sign_of_g(unaliased):
-    from offer.primary import make_primary
+    from offer.core.primary import make_primary
 
     config = offer.Config(primary="adam", adam_lr=0.01)
     adam = make_primary(config, unaliased.policy)
@@ -290,8 +290,8 @@ def test_adam_first_step_is_lr_times_the_sign_of_g(unaliased):
 
 
 def test_curvature_choices():
-    from offer.config import ConfigError
-    from offer.primary import make_primary, resolve_curvature
+    from offer.core.config import ConfigError
+    from offer.core.primary import make_primary, resolve_curvature
 
     net = POLICIES["discrete"]
     assert resolve_curvature("auto", net) == "fisher"
@@ -335,7 +335,7 @@ def test_a_user_policy_needs_only_log_prob_and_act():
 
 def _owner_check(task):
     """Each episode's recorded pi(.|s_t) is its own owner's network at the recorded input."""
-    from offer.rollout import rollout_batch
+    from offer.core.rollout import rollout_batch
 
     params = [_random_params(task.policy, jax.random.PRNGKey(s)) for s in (10, 11)]
     theta = jax.tree.map(lambda *x: jnp.stack(x), *params)
@@ -363,8 +363,8 @@ def test_each_episode_follows_its_own_network_gymnasium_and_features_default_to_
 
 def test_newton_with_fisher_curvature_ascends_for_a_network(unaliased):
     """H >= 0 everywhere (and not all 0), so the diagonal Newton step has d_theta . g > 0."""
-    from offer.critics import critic_reinforce
-    from offer.primary import diag_newton_step, gradient_and_hessian, init_primary
+    from offer.core.critics import critic_reinforce
+    from offer.core.primary import diag_newton_step, gradient_and_hessian, init_primary
 
     task = offer.with_mlp(unaliased, hidden=(8,))
     params = _random_params(task.policy, jax.random.PRNGKey(12), scale=0.3)

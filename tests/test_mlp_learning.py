@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import offer
-from offer.tasks import with_mlp
+from offer.tasks.mlp import with_mlp
 
 pytestmark = pytest.mark.slow
 RUNS = 16

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from gymnasium.envs.classic_control.mountain_car import MountainCarEnv
 
-from offer import reference
 from offer.envs import MountainCar, MountainCarParams, MountainCarState
+from offer.studies import reference
 
 NO_CAP = MountainCarParams(max_steps=10**9)
 

@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 
 import offer
-from offer.checkpoint import CheckpointStore
 from offer.cli import main
-from offer.experiment import NonFiniteError, check_finite
-from offer.train import Snapshot
+from offer.core.train import Snapshot
+from offer.experiment.checkpoint import CheckpointStore
+from offer.experiment.run import NonFiniteError, check_finite
 
 
 def test_an_absurd_step_size_stops_with_one_line(tmp_path, capsys):
@@ -39,7 +39,7 @@ def test_the_message_names_the_run_quantity_and_the_kept_checkpoint(tmp_path):
 
 
 def curves_point(curves, i):
-    from offer.train import EvalPoint
+    from offer.core.train import EvalPoint
 
     return EvalPoint(
         curves.env_steps[:, i],

@@ -5,8 +5,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from offer import reference
 from offer.policies import LinearSoftmax, scatter
+from offer.studies import reference
 
 
 @pytest.mark.parametrize("seed", range(5))

@@ -6,9 +6,9 @@ import jax
 import numpy as np
 import pytest
 
-from offer import cli, load_results
-from offer.checkpoint import evaluate_saved, load_policy
-from offer.cli import main
+from offer import load_results
+from offer.cli import common, main
+from offer.experiment.saved import evaluate_saved, load_policy
 from offer.policies import MLP
 
 FAST = ["--runs", "2", "--episodes", "20", "--eval-every", "5", "--eval-episodes", "2"]
@@ -56,7 +56,7 @@ def test_an_interrupted_network_run_resumes_to_the_same_numbers(mlp_run, tmp_pat
         self.signal = 15
         return True
 
-    monkeypatch.setattr(cli.StopOnSignals, "caught", caught)
+    monkeypatch.setattr(common.StopOnSignals, "caught", caught)
     argv = ["run", *MLP_RUN, "--set", "primary=adam", "--checkpoint-every", "1"]
     assert main([*argv, "--out", str(out)]) == 143
     monkeypatch.undo()

@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 import offer
-from offer import reference
-from offer.rollout import rollout
-from offer.train import make_train
+from offer.core.rollout import rollout
+from offer.core.train import make_train
+from offer.studies import reference
 
 
 def _to_reference(traj, j):

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 import offer
-from offer.report import _arm_claims, _arm_extras, _fixed_point, _summary_rows
-from offer.results import curves_of_results, save_results
-from offer.train import Curves
+from offer.core.train import Curves
+from offer.experiment.results import curves_of_results, save_results
+from offer.studies.reproduce import _arm_claims, _arm_extras, _fixed_point, _summary_rows
 
 RUNS = 10
 EPISODES = np.array([0, 250, 500])

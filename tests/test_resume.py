@@ -12,7 +12,7 @@ import jax
 import numpy as np
 import pytest
 
-from offer.checkpoint import restore_params
+from offer.experiment.checkpoint import restore_params
 
 ARGS = ["--runs", "4", "--episodes", "300", "--eval-every", "20", "--eval-episodes", "2"]
 RUN = [sys.executable, "-m", "offer.cli", "run", "robot-arm", *ARGS, "--seed", "2"]
@@ -182,7 +182,7 @@ def test_a_task_without_discrete_variables_resumes_to_the_uninterrupted_run(tmp_
     """robot-arm-continuous has no f* statistics (zero-size arrays, which orbax cannot save):
     stopped after two chunks and resumed, it gives the uninterrupted run's curves and state."""
     import offer
-    from offer.experiment import Interrupted, train_and_save
+    from offer.experiment.run import Interrupted, train_and_save
 
     task = offer.make("robot-arm-continuous")
     configs = [

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 import offer
+from offer.core.rollout import Trajectory, episode_noise, rollout_batch
 from offer.policies import categorical_from_uniform
-from offer.rollout import Trajectory, episode_noise, rollout_batch
 
 
 def plain_rollout(key, task, theta, z):
@@ -80,7 +80,7 @@ def test_training_curves_equal_those_of_the_plain_rollout(monkeypatch):
     task = offer.make("mountain-car-unaliased")
     config = offer.Config(episodes=30, eval_every=10, eval_episodes=3, batch_size=2)
     fast = offer.train(task, config, runs=4, seed=3)
-    for module in ("offer.train", "offer.evaluate"):
+    for module in ("offer.core.train", "offer.core.evaluate"):
         monkeypatch.setattr(importlib.import_module(module), "rollout_batch", plain_rollout_batch)
     slow = offer.train(task, config, runs=4, seed=3)
     for field in ("env_steps", "penalty", "penalty_strata", "q"):

@@ -11,8 +11,7 @@ import numpy as np
 import optax
 import pytest
 
-from offer.envvars import Bernoulli, Categorical, Normal, Product, importance_weight
-from offer.secondary import (
+from offer.core.secondary import (
     grad_norms_close,
     grad_norms_init,
     grad_norms_update,
@@ -20,6 +19,7 @@ from offer.secondary import (
     secondary_optimisation,
     trace_cov_grad,
 )
+from offer.envvars import Bernoulli, Categorical, Normal, Product, importance_weight
 
 EV = Product(rare=Bernoulli(0.01))
 SEEDS = 32
@@ -56,7 +56,7 @@ def test_converges_to_trace_minimising_proposal(ratio):
 
 
 def test_initialising_at_p_collapses_the_proposal():
-    """docs/design.md s.8.4: started at p the steady small gradients drive f(rare) below p."""
+    """docs/design.md s.8.5: started at p the steady small gradients drive f(rare) below p."""
     keys = jax.random.split(jax.random.PRNGKey(1), SEEDS)
     q_at_p = np.asarray(jax.jit(jax.vmap(lambda k: _run(k, 0.01, 1000.0, 0.05, 500)))(keys))
     q_half = np.asarray(jax.jit(jax.vmap(lambda k: _run(k, 0.5, 1000.0, 0.05, 500)))(keys))

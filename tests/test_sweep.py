@@ -8,7 +8,7 @@ import json
 import pytest
 
 from offer.cli import main
-from offer.sweep import Index, SweepStopped, parse_spec, prepare, run_local
+from offer.experiment.sweep.local import Index, SweepStopped, parse_spec, prepare, run_local
 
 TINY = """
 tasks = ["mountain-car-unaliased"]
@@ -130,7 +130,7 @@ def test_a_local_sweep_resumes_with_only_the_rest_and_the_same_report(tmp_path, 
 
     # stopped inside the first cell (after its first chunk): that cell resumes from its
     # checkpoint and the report is the uninterrupted one's
-    from offer.experiment import Interrupted
+    from offer.experiment.run import Interrupted
 
     spec, out, index = prepare(spec_path, tmp_path / "mid")
     calls: list[int] = []

@@ -6,6 +6,7 @@ import os
 import shutil
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -72,14 +73,27 @@ def test_a_started_ray_cluster_gives_the_local_numbers(local, tmp_path):
         subprocess.run([ray_cli, "stop", "--force"], capture_output=True, timeout=180, check=False)
 
 
-def test_a_killed_worker_is_retried_to_the_same_numbers(local, tmp_path):
-    """The test-only hook kills the worker of one cell after its first chunk of episodes, the
-    first time it runs (os._exit): Ray retries it (max_retries), the sweep completes, and the
-    cell's numbers are those of the undisturbed local run."""
+def test_a_killed_worker_is_retried_to_the_same_numbers(tmp_path):
+    """A cell whose task (tests/fault_task.py) kills its Ray worker at the first episode, the first
+    time it runs: Ray retries it (max_retries), the sweep completes, and the cell's numbers are
+    those of the same sweep on the local backend (where the marker exists, so nothing dies)."""
+    task_file = Path(__file__).with_name("fault_task.py")
+    spec = tmp_path / "sweep.toml"
+    spec.write_text(
+        TINY.replace('tasks = ["mountain-car-unaliased"]', f'tasks = ["{task_file}:task"]')
+        .replace("seeds = [0, 1]", "seeds = [0]")
+        .replace("alpha = [0.03, 0.05]", "alpha = [0.05]")
+    )
     marker = tmp_path / "killed"
-    victim = CELLS[1]
-    env = {"OFFER_SWEEP_TEST_FAULT": f"{victim}:{marker}"}
-    done = sweep(local / "sweep.toml", tmp_path / "fault", "--backend", "ray", env=env)
+    marker.write_text("not this time")
+    undisturbed = sweep(spec, tmp_path / "local", env={"OFFER_TEST_KILL_MARKER": str(marker)})
+    assert undisturbed.returncode == 0, undisturbed.stderr
+    marker.unlink()
+    done = sweep(
+        spec, tmp_path / "fault", "--backend", "ray", env={"OFFER_TEST_KILL_MARKER": str(marker)}
+    )
     assert marker.read_text() == "killed once"  # the worker did die once
     assert done.returncode == 0, done.stderr
-    same_cells(local / "out", tmp_path / "fault")
+    [cell] = [p.name for p in (tmp_path / "local").iterdir() if p.is_dir()]
+    local_csv = (tmp_path / "local" / cell / "curves.csv").read_bytes()
+    assert (tmp_path / "fault" / cell / "curves.csv").read_bytes() == local_csv

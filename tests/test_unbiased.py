@@ -12,12 +12,12 @@ import numpy as np
 import pytest
 from jax.flatten_util import ravel_pytree
 
-from offer.critics import critic_reinforce
+from offer.core.critics import critic_reinforce
+from offer.core.primary import gradient_and_hessian
+from offer.core.rollout import rollout
 from offer.envs import MountainCar, MountainCarParams
 from offer.envvars import importance_weight
-from offer.primary import gradient_and_hessian
-from offer.rollout import rollout
-from offer.tasks import with_mlp
+from offer.tasks.mlp import with_mlp
 
 N = 6000
 

@@ -189,7 +189,7 @@ def test_entry_point_tasks_are_listed_and_made(monkeypatch, capsys):
     import sys
     from importlib.metadata import EntryPoint
 
-    tasks_module = sys.modules["offer.tasks"]  # (offer.tasks is also the function)
+    tasks_module = sys.modules["offer.tasks.loading"]
 
     ep = EntryPoint("walk-plugin", "tests.test_user_tasks:walk_task", "offer.tasks")
     monkeypatch.setattr(tasks_module, "entry_points", lambda group: [ep])

@@ -15,15 +15,16 @@ import jax.numpy as jnp
 import numpy as np
 
 import offer
-from offer.checkpoint import evaluate_saved, restore_params
-from offer.critics import Baseline, make_critic
+from offer.core.critics import Baseline, make_critic
+from offer.core.primary import gradient_and_hessian
+from offer.core.rollout import rollout_batch
+from offer.core.train import squared_norms
 from offer.envs.robot_arm import RobotArm
-from offer.forgetting import forgetting_table
-from offer.primary import gradient_and_hessian
-from offer.report import arm_safe_line
-from offer.results import curves_of_results
-from offer.rollout import rollout_batch
-from offer.train import squared_norms
+from offer.experiment.checkpoint import restore_params
+from offer.experiment.results import curves_of_results
+from offer.experiment.saved import evaluate_saved
+from offer.studies.forgetting import forgetting_table
+from offer.studies.reproduce import arm_safe_line
 
 NEAR_MISS = 20.0  # at most 20 per step (a hit costs 2000) within 0.3 of the wall
 

@@ -1,13 +1,14 @@
 """OFFER: off-environment reinforcement learning (Ciosek & Whiteson, AAAI 2017) in JAX."""
 
-from offer import adapters, envvars, policies
+from offer import adapters, algos, envvars, policies
 from offer.adapters import to_gymnasium
-from offer.checkpoint import load_policy, load_proposal
-from offer.config import Config, ConfigError
-from offer.loading import load_task
-from offer.results import load_results, save_results
-from offer.tasks import Task, TaskError, make, tasks, with_mlp
-from offer.train import Curves, make_train, train
+from offer.core.config import Config, ConfigError
+from offer.core.task import Task, TaskError
+from offer.core.train import Curves, make_train, train
+from offer.experiment.results import load_results, save_results
+from offer.experiment.saved import load_policy, load_proposal
+from offer.tasks.loading import load_task, make, tasks
+from offer.tasks.mlp import with_mlp
 
 __all__ = [
     "Config",
@@ -16,6 +17,7 @@ __all__ = [
     "Task",
     "TaskError",
     "adapters",
+    "algos",
     "envvars",
     "load_task",
     "load_policy",

@@ -12,6 +12,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from offer.errors import InputError
+
 
 @dataclass(frozen=True)
 class TileCoding:
@@ -104,18 +106,18 @@ def tile_coding_from_bounds(
     """A tile coding over the box [low, high]; every bound must be finite (pass your own)."""
     low, high = np.asarray(low, np.float64).reshape(-1), np.asarray(high, np.float64).reshape(-1)
     if low.shape != high.shape:
-        raise ValueError(f"bounds of different shapes: low {low.shape}, high {high.shape}")
+        raise InputError(f"bounds of different shapes: low {low.shape}, high {high.shape}")
     bad = np.flatnonzero(~(bounded(low) & bounded(high))).tolist()
     if bad:
-        raise ValueError(
+        raise InputError(
             f"observation entries {bad} have infinite bounds; give finite bounds "
             "(features=TileCoding(low, high)) or use dense features (features=Linear(...))"
         )
     if np.any(high <= low):
-        raise ValueError(f"every high bound must exceed its low bound: low {low}, high {high}")
+        raise InputError(f"every high bound must exceed its low bound: low {low}, high {high}")
     coding = TileCoding(tuple(low.tolist()), tuple(high.tolist()), tiles, tilings, copies)
     if coding.dim > MAX_TILES:
-        raise ValueError(
+        raise InputError(
             f"a tile coding of {low.size} inputs with {tiles} tiles has {coding.dim} features "
             f"(over {MAX_TILES}); use fewer tiles or dense features (Linear)"
         )

@@ -8,7 +8,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from offer.config import ConfigError
+from offer.core.config import ConfigError
 from offer.envvars import Product
 from offer.features import Linear, TileCoding, bounded, tile_coding_from_bounds
 from offer.policies import LinearGaussian, LinearSoftmax

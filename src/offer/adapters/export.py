@@ -1,8 +1,11 @@
 """Our tasks as Gymnasium environments, for other libraries (Stable-Baselines3, CleanRL, ...).
 
-``to_gymnasium(task, seed=None)`` wraps a task whose environment is a JAX environment of our
-protocol (a built-in task or a gymnax-adapted one; a task with ``env.host = True`` already is a
-Gymnasium environment and is refused) in a ``gymnasium.Env``:
+``to_gymnasium(task, seed=None)`` wraps a task whose environment is a JAX environment
+(``offer.core.task.JaxEnvironment``: a built-in task, a gymnax-adapted one or your own; a
+``HostEnvironment`` already is a Gymnasium environment and is refused) in a ``gymnasium.Env``.
+What it knows of the environment it asks the environment (``offer.core.task.Environment``'s
+methods, whose defaults apply to an environment that does not subclass it); it never looks at
+the environment's class:
 
 - **Episodes.** ``reset`` draws the environment variables z from the *true* p
   (``envvars.sample_p``), with a JAX key drawn from the env's seeded ``np_random``, or takes them
@@ -15,24 +18,23 @@ Gymnasium environment and is refused) in a ``gymnasium.Env``:
 - **Steps.** ``env.step`` jitted (with the env's observation and a key split for the next step)
   once per wrapper instance; reward = -penalty.
 - **terminated / truncated.** ``terminated`` means the env reached a terminal state by itself,
-  ``truncated`` that the step count reached ``max_steps`` (the env's cap) first. For the
-  built-in environments and gymnax-adapted ones the wrapper also steps a copy of the env whose
-  cap is lifted (``max_steps`` and, for gymnax, ``params.max_steps_in_episode`` set to 2**30)
-  from the same state with the same key: its ``done`` is the env's own termination, so a goal
-  reached or a wall hit on the very last step is ``terminated=True, truncated=False``. For any
-  other env the rule is: ``done`` before ``max_steps`` steps is ``terminated``; at
+  ``truncated`` that the step count reached ``max_steps`` (the env's cap) first. Where the env
+  answers ``terminates(key, state, action)`` (the built-in environments step a copy of
+  themselves with the cap lifted; gymnax-adapted ones lift gymnax's cap too), a goal reached or
+  a wall hit on the very last step is ``terminated=True, truncated=False``. Where it answers
+  None (the default), the rule is: ``done`` before ``max_steps`` steps is ``terminated``; at
   ``max_steps`` steps the episode is ``truncated`` (a natural end on the last step cannot be
   told apart there). Stepping after the episode ended warns and returns reward 0.
-- **Spaces.** Observations: ``Box(float32)`` of the observation's shape. Bounds come from the
-  env's own parameters where they are exact (mountain car: position, velocity clip, rare flag in
-  [0, 1]; robot arm: joint limits, the wall at near or far for the flag task and unbounded for
-  the continuous one), else -inf/inf (gymnax-adapted tasks too: ``apply`` may change the params
-  that gymnax's bounds depend on; the tasks' tile codings clip, so their low/high are not
-  bounds of the state). Actions: ``Discrete(n_actions)`` for a softmax policy (linear or MLP); for
-  a Gaussian one a ``Box`` of ``n_actions`` float32: [-1, 1] for the robot arm (it clips
-  actions to [-1, 1], so a wider action is the same as the bound), the gymnax action space's
-  bounds under the task's base params for gymnax tasks (those under z's params may differ when
-  ``apply`` changes them), else unbounded. Box actions are passed to the env unclipped.
+- **Spaces.** Observations: ``Box(float32)`` of the observation's shape, bounded by
+  ``observation_bounds(size)`` (mountain car: position, velocity clip, rare flag in [0, 1];
+  robot arm: joint limits, the wall at near or far for the flag task and unbounded for the
+  continuous one; default and gymnax-adapted tasks: unbounded, since ``apply`` may change the
+  params that gymnax's bounds depend on; the tasks' tile codings clip, so their low/high are not
+  bounds of the state). Actions: ``Discrete(n_actions)`` for a softmax policy (linear or MLP);
+  for a Gaussian one a ``Box`` of ``n_actions`` float32 bounded by ``action_bounds(n)``: [-1, 1]
+  for the robot arm (it clips actions there), the gymnax action space's bounds under the task's
+  base params for gymnax tasks, by default unbounded. Box actions are passed to the env
+  unclipped.
 - **Registered ids** (``register_envs()``, idempotent, called when this module is imported):
   ``offer/MountainCarRare-v0`` (mountain-car-unaliased), ``offer/MountainCarRareAliased-v0``,
   ``offer/MountainCar4Feature-v0``, ``offer/RobotArm-v0``, ``offer/RobotArmContinuous-v0``,
@@ -46,7 +48,6 @@ from __future__ import annotations
 
 import copy
 from collections.abc import Mapping
-from dataclasses import replace
 from typing import Any
 
 import gymnasium
@@ -56,13 +57,10 @@ import numpy as np
 from gymnasium import logger, spaces
 from gymnasium.utils import seeding
 
-from offer.adapters.gymnax_adapter import GymnaxEnv
-from offer.config import ConfigError
-from offer.envs.mountain_car import MountainCar
-from offer.envs.robot_arm import RobotArm
+from offer.core.config import ConfigError
+from offer.core.task import Environment, Task, is_host
 from offer.policies import MLP, LinearGaussian, LinearSoftmax
-from offer.tasks import Task
-from offer.tasks import make as make_task
+from offer.tasks.loading import make as make_task
 
 GYMNASIUM_IDS: dict[str, str] = {
     "offer/MountainCarRare-v0": "mountain-car-unaliased",
@@ -74,50 +72,11 @@ GYMNASIUM_IDS: dict[str, str] = {
 """Gymnasium ids of the built-in tasks, and the tasks' names."""
 
 ENTRY_POINT = "offer.adapters.export:OfferEnv"
-UNCAPPED = 2**30  # a step cap no episode reaches: the env's own termination only
 
 
-def _uncapped(env: Any) -> Any | None:
-    """The env with its step cap lifted, for the built-in and gymnax envs; None for others.
-
-    Exact types only: a subclass may end its episodes in other ways.
-    """
-    if type(env) in (MountainCar, RobotArm):
-        return replace(env, params=replace(env.params, max_steps=UNCAPPED))
-    if type(env) is GymnaxEnv:
-        return replace(env, max_steps=UNCAPPED)
-    return None
-
-
-def _lift_params_cap(state: Any) -> Any:
-    """A gymnax state whose params' ``max_steps_in_episode`` (if any) no episode reaches.
-
-    gymnax 1.x keeps time limits out of ``step_env``'s done; older versions included them.
-    """
-    params = state.params
-    if hasattr(params, "max_steps_in_episode") and hasattr(params, "replace"):
-        cap = jnp.asarray(params.max_steps_in_episode)
-        params = params.replace(max_steps_in_episode=jnp.full_like(cap, UNCAPPED))
-        return state._replace(params=params)
-    return state
-
-
-def _observation_bounds(env: Any, size: int) -> tuple[np.ndarray, np.ndarray]:
-    """Exact bounds of the observation where the env's parameters give them, else infinite."""
-    low, high = np.full(size, -np.inf), np.full(size, np.inf)
-    if type(env) is MountainCar:
-        pr = env.params
-        low[:2] = (pr.min_position, -pr.max_speed)
-        high[:2] = (pr.max_position, pr.max_speed)
-        if env.observe_event:
-            low[2], high[2] = 0.0, 1.0  # a product of flags that are 0 or 1
-    elif type(env) is RobotArm:
-        pr = env.params
-        low[:3], high[:3] = pr.low, pr.high
-        if env.wall_from == "flag":
-            low[3] = min(pr.wall_near, pr.wall_far)
-            high[3] = max(pr.wall_near, pr.wall_far)
-    return low.astype(np.float32), high.astype(np.float32)
+def _asked(env: Any) -> Environment:
+    """What to ask about the environment: itself, or (not an ``Environment``) the defaults."""
+    return env if isinstance(env, Environment) else Environment()
 
 
 def _action_space(task: Task) -> spaces.Space:
@@ -131,14 +90,7 @@ def _action_space(task: Task) -> spaces.Space:
             f"policies (softmax: Discrete, Gaussian: Box), not of {type(policy).__name__}"
         )
     n = int(policy.n_actions)
-    low, high = np.full(n, -np.inf), np.full(n, np.inf)
-    if type(env) is RobotArm:
-        low[:], high[:] = -1.0, 1.0  # RobotArm.step clips actions to [-1, 1]
-    elif type(env) is GymnaxEnv:
-        space = env.env.action_space(env.params)
-        if hasattr(space, "low") and hasattr(space, "high"):
-            low = np.broadcast_to(np.asarray(space.low, np.float64).reshape(-1), (n,)).copy()
-            high = np.broadcast_to(np.asarray(space.high, np.float64).reshape(-1), (n,)).copy()
+    low, high = _asked(env).action_bounds(n)
     return spaces.Box(low.astype(np.float32), high.astype(np.float32), (n,), np.float32)
 
 
@@ -169,9 +121,9 @@ class OfferEnv(gymnasium.Env):
             except ValueError as err:
                 raise ConfigError(f"task {task.name!r}: p={dict(p)!r}: {err}") from None
         env = task.env
-        if getattr(env, "host", False):
+        if is_host(env):
             raise ConfigError(
-                f"task {task.name!r} has a host environment (env.host = True, stepped by "
+                f"task {task.name!r} has a host environment (a HostEnvironment, stepped by "
                 "Gymnasium on the host); to_gymnasium wraps JAX environments only: use the "
                 "Gymnasium environment you built the task from"
             )
@@ -184,12 +136,13 @@ class OfferEnv(gymnasium.Env):
         obs_shape = jax.eval_shape(
             lambda k, z: env.observation(env.reset(k, z)), key_shape, z_shape
         )
-        low, high = _observation_bounds(env, int(np.prod(obs_shape.shape)))
+        low, high = _asked(env).observation_bounds(int(np.prod(obs_shape.shape)))
+        low, high = np.asarray(low, np.float32), np.asarray(high, np.float32)
         self.observation_space = spaces.Box(low, high, (low.size,), np.float32)
         self.action_space = _action_space(task)
         self._discrete = isinstance(self.action_space, spaces.Discrete)
 
-        envvars, uncapped = self.envvars, _uncapped(env)
+        envvars, asked = self.envvars, _asked(env)
 
         def start(a: jax.Array, b: jax.Array, given: jax.Array, use_given: jax.Array):
             key = jax.random.fold_in(jax.random.PRNGKey(a), b)
@@ -201,15 +154,24 @@ class OfferEnv(gymnasium.Env):
         def step(key: jax.Array, state: Any, action: jax.Array):
             k_step, k_run = jax.random.split(key)
             new, penalty, done = env.step(k_step, state, action)
-            if uncapped is None:
-                own = jnp.array(False)
-            else:
-                probe = _lift_params_cap(state) if type(env) is GymnaxEnv else state
-                own = uncapped.step(k_step, probe, action)[2]
+            own = asked.terminates(k_step, state, action)
+            own = jnp.array(False) if own is None else own
             return new, env.observation(new), penalty, done, own, k_run
 
         self._start, self._step = jax.jit(start), jax.jit(step)
-        self._has_own_done = uncapped is not None
+        action_shape = jax.ShapeDtypeStruct(
+            () if self._discrete else self.action_space.shape,
+            jnp.int32 if self._discrete else jnp.float32,
+        )
+        self._has_own_done = (
+            jax.eval_shape(
+                lambda k, z, a: asked.terminates(k, env.reset(k, z), a),
+                key_shape,
+                z_shape,
+                action_shape,
+            )
+            is not None
+        )
         if seed is not None:
             self._np_random, self._np_random_seed = seeding.np_random(seed)
         self._state: Any = None

@@ -6,7 +6,7 @@ z["gust"])`` (its return value is ignored). ``z`` is a dict by name of Python fl
 Beta and scalar Normal variables), Python ints (categories) or NumPy arrays (shaped Normals);
 the same dict is passed to ``reset`` as ``options={"offer_z": z}`` for envs that read it.
 
-The task's env (``GymnasiumEnv``) has ``host = True``: instead of the JAX protocol
+The task's env (``GymnasiumEnv``) is a ``HostEnvironment``: instead of the JAX protocol
 (``reset``/``step``/``observation``) it provides ``rollout_batch(keys, task, theta, z, owner)``,
 which returns the same ``offer.rollout.Trajectory`` as ``offer.rollout.rollout_batch`` would:
 
@@ -60,12 +60,12 @@ from offer.adapters.common import (
     default_policy,
     observed_index,
 )
-from offer.config import ConfigError
+from offer.core.config import ConfigError
+from offer.core.rollout import Trajectory, episode_noise
+from offer.core.task import HostEnvironment, Task, first_line
 from offer.envvars import Product
 from offer.features import Raw, TileCoding
 from offer.policies import MLP
-from offer.rollout import Trajectory, episode_noise
-from offer.tasks import Task, first_line
 
 
 class Step(NamedTuple):
@@ -123,7 +123,7 @@ def _seeds(key_reset: np.ndarray) -> list[int]:
 
 
 @dataclass(frozen=True, eq=False)
-class GymnasiumEnv:
+class GymnasiumEnv(HostEnvironment):
     """A host environment: B Gymnasium sub-environments stepped together; see the module doc."""
 
     factory: Callable[[], Any]
@@ -135,8 +135,11 @@ class GymnasiumEnv:
     action_space: Any
     obs_size: int
     label: str
-    host: bool = True
     _cache: dict = field(default_factory=dict, init=False, repr=False)
+
+    def observation_length(self) -> int:
+        """The observation's length, with the observed variables' joint index if any."""
+        return int(self.obs_size) + (1 if self.observe else 0)
 
     # --- the sub-environments ----------------------------------------------------------------
 

@@ -15,7 +15,7 @@ CartPole's, give a ``penalty`` that is a cost (the example in ``examples/`` does
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, NamedTuple
 
 import jax
@@ -29,11 +29,11 @@ from offer.adapters.common import (
     observed_index,
     strong,
 )
-from offer.config import ConfigError
+from offer.core.config import ConfigError
+from offer.core.task import NO_CAP, Environment, Task, TaskError, first_line
 from offer.envvars import Product
 from offer.features import Raw
 from offer.policies import MLP
-from offer.tasks import Task, TaskError, first_line
 
 
 class Step(NamedTuple):
@@ -60,7 +60,7 @@ class GymnaxState(NamedTuple):
 
 
 @dataclass(frozen=True, eq=False)
-class GymnaxEnv:
+class GymnaxEnv(Environment):
     """Our environment protocol over a gymnax environment, its params, and ``apply``."""
 
     env: Any
@@ -71,6 +71,28 @@ class GymnaxEnv:
     observe: tuple[str, ...]
     max_steps: int
     action_shape: tuple[int, ...]
+
+    def action_bounds(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """The gymnax action space's bounds under the base params (``apply`` may change them)."""
+        space = self.env.action_space(self.params)
+        if not (hasattr(space, "low") and hasattr(space, "high")):
+            return super().action_bounds(n)
+        low = np.broadcast_to(np.asarray(space.low, np.float64).reshape(-1), (n,)).copy()
+        high = np.broadcast_to(np.asarray(space.high, np.float64).reshape(-1), (n,)).copy()
+        return low, high
+
+    def terminates(self, key: jax.Array, state: GymnaxState, action: jax.Array) -> jax.Array:
+        """gymnax's own termination on this step, with every step cap lifted.
+
+        gymnax 1.x keeps time limits out of ``step_env``'s done; older versions included them.
+        """
+        params = state.params
+        if hasattr(params, "max_steps_in_episode") and hasattr(params, "replace"):
+            cap = jnp.asarray(params.max_steps_in_episode)
+            state = state._replace(
+                params=params.replace(max_steps_in_episode=jnp.full_like(cap, NO_CAP))
+            )
+        return replace(self, max_steps=NO_CAP).step(key, state, action)[2]
 
     def reset(self, key: jax.Array, z: jax.Array) -> GymnaxState:
         """gymnax ``reset_env`` under the params that ``apply`` makes of z."""

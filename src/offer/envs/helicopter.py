@@ -34,6 +34,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from offer.errors import InputError
+
 # XCell Tempest coefficients, in the reference's parameter order
 U_DRAG, V_DRAG, SIDE_THRUST, W_DRAG, W_COLL = -0.18, -0.43, -0.54, -0.49, -42.15
 P_DRAG, P_AILR, Q_DRAG, Q_ELEV, R_DRAG, R_RUDD = -12.78, 33.04, -10.12, -33.32, -8.16, 70.54
@@ -110,9 +112,9 @@ class HelicopterParams:
 
     def __post_init__(self) -> None:
         if self.version not in ("ghh08", "ghh09"):
-            raise ValueError(f"version must be 'ghh08' or 'ghh09', got {self.version!r}")
+            raise InputError(f"version must be 'ghh08' or 'ghh09', got {self.version!r}")
         if self.max_steps < 1:
-            raise ValueError(f"max_steps must be >= 1, got {self.max_steps}")
+            raise InputError(f"max_steps must be >= 1, got {self.max_steps}")
 
 
 @dataclass(frozen=True)
@@ -129,7 +131,7 @@ class Gust:
 
     def __post_init__(self) -> None:
         if not (self.duration > 0 and 0 <= self.earliest <= self.latest):
-            raise ValueError(f"a gust needs duration > 0 and 0 <= earliest <= latest, got {self}")
+            raise InputError(f"a gust needs duration > 0 and 0 <= earliest <= latest, got {self}")
 
 
 class HelicopterState(NamedTuple):
@@ -241,7 +243,7 @@ class Helicopter:
     def reset(self, key: jax.Array, z: jax.Array) -> HelicopterState:
         """At rest at the origin, level, no noise yet, with z's wind (and gust, drawn here)."""
         if self.gust is not None and z.shape[0] <= self.n_wind:
-            raise ValueError(
+            raise InputError(
                 f"a helicopter with a gust needs z of {self.n_wind + 1} entries (the wind's "
                 f"{self.n_wind}, then the gust's flag), got {z.shape[0]}"
             )

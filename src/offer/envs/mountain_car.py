@@ -30,11 +30,14 @@ the 4-feature task (Figure 1c), which also has two milder conditions (our choice
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
+
+from offer.core.task import NO_CAP, Environment
 
 
 @dataclass(frozen=True)
@@ -70,7 +73,7 @@ class MountainCarState(NamedTuple):
 
 
 @dataclass(frozen=True)
-class MountainCar:
+class MountainCar(Environment):
     """Mountain car whose landscape shifts and penalties scale in a rare event (z[0] = 1)."""
 
     params: MountainCarParams = MountainCarParams()
@@ -87,6 +90,20 @@ class MountainCar:
     def max_steps(self) -> int:
         """Episode cap."""
         return self.params.max_steps
+
+    def observation_bounds(self, size: int) -> tuple[np.ndarray, np.ndarray]:
+        """Position in its range, velocity within the clip, the rare flag (if observed) 0 or 1."""
+        pr = self.params
+        low, high = super().observation_bounds(size)
+        low[:2], high[:2] = (pr.min_position, -pr.max_speed), (pr.max_position, pr.max_speed)
+        if self.observe_event:
+            low[2], high[2] = 0.0, 1.0  # a product of flags that are 0 or 1
+        return low, high
+
+    def terminates(self, key: jax.Array, state: MountainCarState, action: jax.Array) -> jax.Array:
+        """The goal reached on this step, whatever the step count."""
+        uncapped = replace(self, params=replace(self.params, max_steps=NO_CAP))
+        return uncapped.step(key, state, action)[2]
 
     def reset(self, key: jax.Array, z: jax.Array) -> MountainCarState:
         """Start state: position ~ U[start_low, start_high], velocity 0."""

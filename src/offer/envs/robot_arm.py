@@ -32,11 +32,14 @@ task's description and ``tests/test_robot_arm.py``).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
+
+from offer.core.task import NO_CAP, Environment
 
 
 @dataclass(frozen=True)
@@ -84,7 +87,7 @@ def hits_wall(points: jax.Array, wall: jax.Array) -> jax.Array:
 
 
 @dataclass(frozen=True)
-class RobotArm:
+class RobotArm(Environment):
     """The arm; the wall's position comes from z (see ``wall_from``)."""
 
     params: RobotArmParams = RobotArmParams()
@@ -94,6 +97,24 @@ class RobotArm:
     def max_steps(self) -> int:
         """Episode length."""
         return self.params.max_steps
+
+    def observation_bounds(self, size: int) -> tuple[np.ndarray, np.ndarray]:
+        """Joint limits; the wall at near or far for the flag task (unbounded for a position)."""
+        pr = self.params
+        low, high = super().observation_bounds(size)
+        low[:3], high[:3] = pr.low, pr.high
+        if self.wall_from == "flag":
+            low[3], high[3] = min(pr.wall_near, pr.wall_far), max(pr.wall_near, pr.wall_far)
+        return low, high
+
+    def action_bounds(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """[-1, 1]: ``step`` clips actions there, so a wider one is the same as the bound."""
+        return np.full(n, -1.0), np.full(n, 1.0)
+
+    def terminates(self, key: jax.Array, state: RobotArmState, action: jax.Array) -> jax.Array:
+        """A wall hit on this step, whatever the step count."""
+        uncapped = replace(self, params=replace(self.params, max_steps=NO_CAP))
+        return uncapped.step(key, state, action)[2]
 
     def wall(self, z: jax.Array) -> jax.Array:
         """The wall's x position for environment variables z."""

@@ -8,6 +8,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from offer.errors import InputError
+
 MAX_STRATA = 256
 """Above this many strata a product is evaluated by plain Monte Carlo (see ``Product``)."""
 
@@ -60,7 +62,7 @@ def check_probability(what: str, prob: float) -> float:
     """``prob`` as a float, or a ValueError naming ``what`` if it is outside [0, 1]."""
     prob = float(prob)
     if not 0.0 <= prob <= 1.0:
-        raise ValueError(f"{what} is {prob}, outside [0, 1]")
+        raise InputError(f"{what} is {prob}, outside [0, 1]")
     return prob
 
 

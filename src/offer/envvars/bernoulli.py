@@ -16,6 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from offer.envvars.base import check_probability, logit
+from offer.errors import InputError
 
 
 def bernoulli_log_prob(q: jax.Array, z: jax.Array) -> jax.Array:
@@ -38,7 +39,7 @@ class Bernoulli:
     def __post_init__(self) -> None:
         object.__setattr__(self, "p", check_probability("true probability", self.p))
         if self.labels is not None and len(self.labels) != 2:
-            raise ValueError(f"a Bernoulli variable needs 2 stratum labels, got {self.labels}")
+            raise InputError(f"a Bernoulli variable needs 2 stratum labels, got {self.labels}")
 
     def log_p(self, z: jax.Array) -> jax.Array:
         """log p(z)."""
@@ -61,7 +62,7 @@ class Bernoulli:
         return jnp.asarray(logit(np.atleast_1d(self.p)), jnp.float32)
 
     def psi_init(self, proposal_init: float, q_min: float) -> jax.Array:
-        """OFFER's initial probability ``proposal_init``, projected (docs/design.md s.8.4)."""
+        """OFFER's initial probability ``proposal_init``, projected (docs/design.md s.8.5)."""
         return self.project(jnp.asarray(logit(np.atleast_1d(proposal_init)), jnp.float32), q_min)
 
     def project(self, psi: jax.Array, q_min: float) -> jax.Array:

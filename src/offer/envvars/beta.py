@@ -24,6 +24,7 @@ import scipy.special
 from jax.scipy.special import betainc, betaln
 
 from offer.envvars.base import equal_cells
+from offer.errors import InputError
 
 EPS = 1e-6  # x is kept in [EPS, 1 - EPS] so that log densities stay finite in float32
 BISECTIONS = 40
@@ -50,11 +51,11 @@ class Beta:
 
     def __post_init__(self) -> None:
         if not (self.a > 0 and self.b > 0):
-            raise ValueError(f"a Beta variable needs a, b > 0, got a={self.a}, b={self.b}")
+            raise InputError(f"a Beta variable needs a, b > 0, got a={self.a}, b={self.b}")
         if not self.high > self.low:
-            raise ValueError(f"a Beta variable needs high > low, got [{self.low}, {self.high}]")
+            raise InputError(f"a Beta variable needs high > low, got [{self.low}, {self.high}]")
         if self.cells < 1:
-            raise ValueError(f"cells must be >= 1, got {self.cells}")
+            raise InputError(f"cells must be >= 1, got {self.cells}")
 
     @property
     def n_strata(self) -> int:

@@ -16,6 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from offer.envvars.base import check_probability
+from offer.errors import InputError
 
 
 @dataclass(frozen=True)
@@ -31,11 +32,11 @@ class Categorical:
     def __post_init__(self) -> None:
         probs = tuple(check_probability(f"probs[{k}]", q) for k, q in enumerate(self.probs))
         if len(probs) < 2:
-            raise ValueError(f"a Categorical variable needs at least 2 values, got {len(probs)}")
+            raise InputError(f"a Categorical variable needs at least 2 values, got {len(probs)}")
         if not math.isclose(sum(probs), 1.0, abs_tol=1e-6):
-            raise ValueError(f"Categorical probs must sum to 1, got {sum(probs)}")
+            raise InputError(f"Categorical probs must sum to 1, got {sum(probs)}")
         if self.labels is not None and len(self.labels) != len(probs):
-            raise ValueError(f"need {len(probs)} labels, got {len(self.labels)}")
+            raise InputError(f"need {len(probs)} labels, got {len(self.labels)}")
         object.__setattr__(self, "probs", probs)
 
     @property

@@ -27,6 +27,7 @@ import numpy as np
 from jax.scipy.special import ndtr, ndtri
 
 from offer.envvars.base import equal_cells
+from offer.errors import InputError
 
 
 def normal_log_pdf(x: jax.Array, mean: jax.Array, std: jax.Array) -> jax.Array:
@@ -53,9 +54,9 @@ class Normal:
 
     def __post_init__(self) -> None:
         if not self.std > 0:
-            raise ValueError(f"a Normal variable needs std > 0, got {self.std}")
+            raise InputError(f"a Normal variable needs std > 0, got {self.std}")
         if self.cells < 1:
-            raise ValueError(f"cells must be >= 1, got {self.cells}")
+            raise InputError(f"cells must be >= 1, got {self.cells}")
         object.__setattr__(self, "shape", tuple(int(d) for d in np.atleast_1d(self.shape)))
 
     @property

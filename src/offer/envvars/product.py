@@ -26,6 +26,7 @@ import numpy as np
 
 from offer.envvars.base import MAX_STRATA, Family
 from offer.envvars.bernoulli import Bernoulli, bernoulli_log_prob
+from offer.errors import InputError
 
 
 class Product:
@@ -33,7 +34,7 @@ class Product:
 
     def __init__(self, **members: Family) -> None:
         if not members:
-            raise ValueError("Product needs at least one environment variable, e.g. rare=...")
+            raise InputError("Product needs at least one environment variable, e.g. rare=...")
         for name, member in members.items():
             missing = [
                 m for m in ("log_p", "log_f", "sample_f", "stratum_p") if not hasattr(member, m)
@@ -171,7 +172,7 @@ class Product:
         missing = set(self.members) - set(values)
         unknown = set(values) - set(self.members)
         if missing or unknown:
-            raise ValueError(
+            raise InputError(
                 f"z needs exactly the variables {list(self.members)}; "
                 f"missing {sorted(missing)}, unknown {sorted(unknown)}"
             )
@@ -179,7 +180,7 @@ class Product:
         for n, m in self.members.items():
             v = jnp.asarray(values[n], jnp.float32).reshape(-1)
             if v.shape != (m.size,):
-                raise ValueError(f"z[{n!r}] needs {m.size} value(s), got shape {v.shape}")
+                raise InputError(f"z[{n!r}] needs {m.size} value(s), got shape {v.shape}")
             parts.append(v)
         return jnp.concatenate(parts)
 
@@ -196,7 +197,7 @@ class Product:
         flag stays uncontrolled)."""
         unknown = set(p) - set(self.members)
         if unknown:
-            raise ValueError(
+            raise InputError(
                 f"unknown environment variable(s) {sorted(unknown)}; known: {list(self.members)}"
             )
         from offer.envvars.uncontrolled import Uncontrolled
@@ -206,7 +207,7 @@ class Product:
             member = members[name]
             inner = member.variable if isinstance(member, Uncontrolled) else member
             if not isinstance(inner, Bernoulli):
-                raise ValueError(
+                raise InputError(
                     f"{name!r} is a {type(member).__name__} variable, not a flag with a probability"
                 )
             flag = Bernoulli(prob, inner.labels)

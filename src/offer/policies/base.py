@@ -9,7 +9,7 @@ trajectory stores them. Its parameters ``params`` (the paper's theta) may be any
 Alg. 4 needs three sums over a trajectory's steps, each weighted by a coefficient per step
 (zero on padding): ``score`` (sum_t c_t grad log pi(a_t|s_t), the gradient of line 7),
 ``fisher`` (sum_t c_t (grad log pi(a_t|s_t))^2 elementwise, the curvature that works for any
-policy, docs/design.md s.11) and ``hessian`` (sum_t c_t diag hess log pi(a_t|s_t), the paper's
+policy, docs/design.md s.10) and ``hessian`` (sum_t c_t diag hess log pi(a_t|s_t), the paper's
 curvature, where a policy has it in closed form). A subclass gives ``init``, ``noise``, ``act``
 and ``log_prob``; ``score`` and ``fisher`` then come from ``jax.grad``, and a subclass may
 replace them with faster exact forms (the linear policies' sparse rows, the MLP's per-layer
@@ -76,7 +76,7 @@ class Policy:
         return jax.grad(total)(params)
 
     def fisher(self, params: Params, traj: Any, coef: jax.Array) -> Params:
-        """sum_t coef_t (grad log pi(a_t|s_t))^2 elementwise (the Fisher curvature, s.11).
+        """sum_t coef_t (grad log pi(a_t|s_t))^2 elementwise (the Fisher curvature, s.10).
 
         Per-step gradients are formed ``FISHER_CHUNK`` steps at a time, so memory is
         ``FISHER_CHUNK`` copies of ``params`` whatever the episode's length.

@@ -16,6 +16,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from offer.errors import InputError
 from offer.policies.base import Policy, categorical_from_uniform
 
 
@@ -124,7 +125,7 @@ class LinearGaussian(LinearPolicy):
         if self.initial is not None:
             shape = np.shape(self.initial)
             if shape != (self.dim, self.n_actions):
-                raise ValueError(
+                raise InputError(
                     f"initial must have shape (dim, n_actions) = ({self.dim}, "
                     f"{self.n_actions}), got {shape}"
                 )

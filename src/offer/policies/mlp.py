@@ -10,7 +10,7 @@ Parameters are ``{"net": flax params[, "log_std": (A,)][, "obs": running statist
 ``normalize`` the input is (x - mean) / std under running statistics of the inputs seen in
 training (updated after each batch by ``update``, outside the gradient), clipped to +-CLIP.
 
-``fisher`` uses the exact per-layer form (docs/design.md s.11): a dense layer's per-step
+``fisher`` uses the exact per-layer form (docs/design.md s.10): a dense layer's per-step
 gradient is the outer product of its input x_t and the backpropagated error delta_t at its
 output, so sum_t c_t (grad)^2 = (x^2)^T (c delta^2), and one backward pass (``flax``'s
 ``perturb``) gives every delta_t. Memory is that of the activations, not T copies of params.
@@ -27,6 +27,7 @@ import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
+from offer.errors import InputError
 from offer.policies.base import Params, Policy, categorical_from_uniform
 
 ACTIVATIONS = {"tanh": jnp.tanh, "relu": jax.nn.relu}
@@ -96,15 +97,15 @@ class MLP(Policy):
 
     def __post_init__(self) -> None:
         if not isinstance(self.actions, Discrete | Gaussian):
-            raise ValueError(f"actions must be Discrete(n) or Gaussian(n), got {self.actions!r}")
+            raise InputError(f"actions must be Discrete(n) or Gaussian(n), got {self.actions!r}")
         if self.actions.n < 1 or self.obs_dim < 1:
-            raise ValueError(f"obs_dim and actions.n must be >= 1, got {self.obs_dim}, {self}")
+            raise InputError(f"obs_dim and actions.n must be >= 1, got {self.obs_dim}, {self}")
         if any(int(w) < 1 for w in self.hidden):
-            raise ValueError(f"hidden widths must be >= 1, got {self.hidden}")
+            raise InputError(f"hidden widths must be >= 1, got {self.hidden}")
         if isinstance(self.actions, Gaussian) and not math.isfinite(self.actions.log_std):
-            raise ValueError(f"log_std must be a finite number, got {self.actions.log_std}")
+            raise InputError(f"log_std must be a finite number, got {self.actions.log_std}")
         if self.activation not in ACTIVATIONS:
-            raise ValueError(
+            raise InputError(
                 f"unknown activation {self.activation!r}; choose from {', '.join(ACTIVATIONS)}"
             )
         object.__setattr__(self, "hidden", tuple(int(w) for w in self.hidden))

@@ -1,0 +1,47 @@
+"""OFFER (Alg. 3 with Alg. 5): a learned proposal f_psi, weights p/f_psi, trace C minimised."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import jax
+import optax
+
+from offer.core.algorithm import register
+from offer.core.secondary import secondary_optimisation, trace_cov_grad
+from offer.envvars import importance_weight
+
+
+class Offer:
+    """The paper's algorithm: z ~ f_psi, weighted by p/f_psi; psi descends Eq. (7)."""
+
+    name = "offer"
+
+    def psi_init(self, envvars: Any, config: Any) -> jax.Array:
+        """The proposal starts at ``config.proposal_init`` (not p), floored at ``q_min``."""
+        return envvars.psi_init(config.proposal_init, config.q_min)
+
+    def weights(self, envvars: Any, psi: jax.Array, z: jax.Array) -> jax.Array:
+        """Alg. 4 lines 7-8: w = p(z) / f_psi(z)."""
+        log_p = jax.vmap(envvars.log_p)(z)
+        log_f = jax.vmap(envvars.log_f, (None, 0))(psi, z)
+        return importance_weight(log_p, log_f)
+
+    def proposal_step(
+        self,
+        envvars: Any,
+        config: Any,
+        optimizer: optax.GradientTransformation,
+        opt_state: optax.OptState,
+        psi: jax.Array,
+        z: jax.Array,
+        w: jax.Array,
+        g_sqnorm: jax.Array,
+    ) -> tuple[jax.Array, optax.OptState]:
+        """Alg. 5: one projected Adam step down the gradient of trace C (Eq. 7)."""
+        grad_log_f = jax.vmap(envvars.grad_log_f, (None, 0))(psi, z)
+        grad = trace_cov_grad(w, g_sqnorm, grad_log_f)
+        return secondary_optimisation(optimizer, opt_state, psi, grad, envvars, config.q_min)
+
+
+OFFER = register(Offer())

@@ -1,0 +1,42 @@
+"""Policy gradient, the paper's baseline: the same primary step with f = p fixed, so w = 1."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import optax
+
+from offer.core.algorithm import register
+
+
+class PolicyGradient:
+    """Alg. 3 without the secondary optimisation: z ~ p, every weight 1."""
+
+    name = "pg"
+
+    def psi_init(self, envvars: Any, config: Any) -> jax.Array:
+        """The proposal is p itself."""
+        return envvars.psi_true()
+
+    def weights(self, envvars: Any, psi: jax.Array, z: jax.Array) -> jax.Array:
+        """w = 1: the episodes come from p."""
+        return jnp.ones(z.shape[0], jnp.float32)
+
+    def proposal_step(
+        self,
+        envvars: Any,
+        config: Any,
+        optimizer: optax.GradientTransformation,
+        opt_state: optax.OptState,
+        psi: jax.Array,
+        z: jax.Array,
+        w: jax.Array,
+        g_sqnorm: jax.Array,
+    ) -> tuple[jax.Array, optax.OptState]:
+        """f stays p."""
+        return psi, opt_state
+
+
+PG = register(PolicyGradient())

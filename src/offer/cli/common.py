@@ -1,0 +1,124 @@
+"""What the commands share: one-line errors, the progress bar, stop signals, NAME=VALUE flags."""
+
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from offer.errors import InputError
+from offer.experiment.run import Stopped
+
+
+class UsageError(InputError):
+    """A bad command-line argument; reported on one line with exit status 2."""
+
+
+class Parser(argparse.ArgumentParser):
+    """argparse that reports errors on one line, naming the problem."""
+
+    def error(self, message: str) -> None:  # type: ignore[override]
+        raise UsageError(message)
+
+
+class Progress:
+    """A one-line progress bar on stderr, drawn only when stderr is a terminal."""
+
+    def __init__(self, label: str, total: int, width: int = 30) -> None:
+        self.label, self.total, self.width = label, total, width
+        self.start = time.perf_counter()
+        self.live = sys.stderr.isatty()
+
+    def __call__(self, done: int) -> None:
+        if not self.live:
+            return
+        frac = done / self.total
+        elapsed = time.perf_counter() - self.start
+        eta = elapsed * (1 - frac) / frac if frac > 0 else float("nan")
+        bar = "#" * round(frac * self.width)
+        sys.stderr.write(
+            f"\r{self.label:<28} [{bar:<{self.width}}] {done}/{self.total} "
+            f"episodes  {elapsed:5.0f}s elapsed, ~{eta:4.0f}s left "
+        )
+        if done >= self.total:
+            sys.stderr.write("\n")
+        sys.stderr.flush()
+
+
+class StopOnSignals:
+    """While active, SIGINT and SIGTERM only ask training to stop (``caught``) and are kept."""
+
+    def __init__(self) -> None:
+        self.signal: int | None = None
+
+    def caught(self) -> bool:
+        """Whether a stop signal arrived."""
+        return self.signal is not None
+
+    def _handle(self, signum: int, frame: Any) -> None:
+        self.signal = signum
+        sys.stderr.write("\noffer: stopping after the current chunk of episodes...\n")
+
+    def __enter__(self) -> StopOnSignals:
+        self.previous = {s: signal.signal(s, self._handle) for s in (signal.SIGINT, signal.SIGTERM)}
+        return self
+
+    def __exit__(self, exc_type: Any, exc: Any, tb: Any) -> None:
+        for s, handler in self.previous.items():
+            signal.signal(s, handler)
+        if isinstance(exc, Stopped):
+            exc.signal = self.signal
+
+
+def parse_assignments(items: list[str], what: str) -> dict[str, str]:
+    """NAME=VALUE strings into a dict."""
+    out = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        if not sep or not name:
+            raise UsageError(f"{what} expects NAME=VALUE, got {item!r}")
+        out[name] = value
+    return out
+
+
+def parse_p(items: list[str]) -> dict[str, float]:
+    """``--p VAR=PROB`` flags: true probabilities by variable (checked later by the task)."""
+    p = {}
+    for var, value in parse_assignments(items, "--p").items():
+        try:
+            p[var] = float(value)
+        except ValueError:
+            raise UsageError(f"--p {var}: {value!r} is not a number") from None
+    return p
+
+
+def penalties(row: dict[str, Any]) -> str:
+    """A summary row's final penalties: combined and per stratum, mean±s.e."""
+    return ", ".join(
+        f"{k[8:] or 'combined'} {v['mean']:.4g}±{v['se']:.2g}"
+        for k, v in row.items()
+        if k.startswith("penalty")
+    )
+
+
+def fresh_dir(stem: Path) -> Path:
+    """``stem``, or ``stem-2``, ``stem-3``, ... whichever does not exist yet."""
+    path, n = stem, 1
+    while path.exists():
+        n += 1
+        path = stem.with_name(f"{stem.name}-{n}")
+    return path
+
+
+def use_all_cores() -> None:
+    """On a CPU, expose one XLA device per core so that runs are split over the cores.
+
+    Must run before JAX creates its CPU backend; an ``XLA_FLAGS`` the user set is left alone.
+    """
+    if "XLA_FLAGS" not in os.environ:
+        cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+        os.environ["XLA_FLAGS"] = f"--xla_force_host_platform_device_count={cores or 1}"

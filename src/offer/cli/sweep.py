@@ -1,0 +1,68 @@
+"""``offer sweep`` (a grid of cells, locally or on Ray) and ``offer compare`` (one table)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from offer.cli.common import StopOnSignals, UsageError
+from offer.experiment.sweep.compare import compare
+from offer.experiment.sweep.local import prepare, run_local
+
+SWEEP_FAILED = 10  # exit status 10 + the number of failed cells (2 is bad input, 130 a stop)
+
+
+def _cmd_sweep(args: argparse.Namespace) -> int:
+    """Run a sweep; the exit status is 0, or 10 + the number of failed cells (at most 110)."""
+    if args.backend == "ray":
+        from offer.experiment.sweep.ray import require_ray
+
+        require_ray()
+    elif args.address is not None:
+        raise UsageError("--address is for --backend ray")
+    spec, out, index = prepare(args.spec, args.out)
+    cells = spec.cells()
+    print(
+        f"sweep: {len(cells)} cells ({len(spec.tasks)} task(s) x {len(spec.points)} point(s) x "
+        f"{len(spec.seeds)} seed(s)), {', '.join(spec.algos)}, {spec.runs} runs each; "
+        f"backend {args.backend}; in {out}/",
+        file=sys.stderr,
+    )
+
+    def log(message: str) -> None:
+        print(message, file=sys.stderr, flush=True)
+
+    if args.backend == "ray":
+        from offer.experiment.sweep.ray import run_ray
+
+        failed = run_ray(spec, out, index, log, args.address)
+    else:
+        with StopOnSignals() as signals:
+            failed = run_local(spec, out, index, log, signals.caught)
+    print(f"sweep: {len(cells) - failed} of {len(cells)} cells done; {failed} failed ({out}/)")
+    return SWEEP_FAILED + min(failed, 100) if failed else 0
+
+
+def _cmd_compare(args: argparse.Namespace) -> None:
+    out = args.out or (args.dirs[0] if len(args.dirs) == 1 else "compare")
+    paths = compare(args.dirs, out)
+    print(paths["table"].read_text())
+    print(f"wrote {paths['table']}, {paths['csv']}, {paths['figure']}")
+
+
+def add_parsers(sub: argparse._SubParsersAction) -> None:
+    """``offer sweep`` and ``offer compare``."""
+    sweep = sub.add_parser("sweep", help="run a grid of cells (tasks x parameters x seeds)")
+    sweep.add_argument("spec", help="the sweep's TOML file")
+    sweep.add_argument("--out", required=True, help="the sweep's directory (re-run to resume)")
+    sweep.add_argument("--backend", choices=("local", "ray"), default="local")
+    sweep.add_argument(
+        "--address", default=None, help="an existing Ray cluster (e.g. auto); default: a new one"
+    )
+    sweep.set_defaults(func=_cmd_sweep)
+    cmp = sub.add_parser("compare", help="one table, CSV and figure over sweeps or results")
+    cmp.add_argument("dirs", nargs="+", help="sweep directories or results directories")
+    cmp.add_argument(
+        "--out", default=None, help="where to write (default: the one DIR given, else compare/)"
+    )
+    cmp.set_defaults(func=_cmd_compare)

@@ -1,0 +1,61 @@
+"""The training algorithms over the shared loop of Alg. 3, and the table of them by name.
+
+Every algorithm draws z from its proposal f_psi, rolls out the policy and takes the primary step
+of Alg. 4 on the weighted gradient; what differs is said by an ``Algorithm``: where psi starts,
+the episodes' weights, and the proposal's own step. The algorithms themselves live in
+``offer.algos`` (one module each), which registers them here; the core never imports them.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Protocol
+
+import jax
+import optax
+
+
+class Algorithm(Protocol):
+    """One training algorithm's proposal, weighting and proposal step (see the module doc)."""
+
+    name: str
+
+    def psi_init(self, envvars: Any, config: Any) -> jax.Array:
+        """The proposal's initial parameters psi (``envvars`` a Product, ``config`` a Config)."""
+        ...
+
+    def weights(self, envvars: Any, psi: jax.Array, z: jax.Array) -> jax.Array:
+        """The weight of each of a batch of episodes (z with a leading axis m) in Alg. 4."""
+        ...
+
+    def proposal_step(
+        self,
+        envvars: Any,
+        config: Any,
+        optimizer: optax.GradientTransformation,
+        opt_state: optax.OptState,
+        psi: jax.Array,
+        z: jax.Array,
+        w: jax.Array,
+        g_sqnorm: jax.Array,
+    ) -> tuple[jax.Array, optax.OptState]:
+        """The proposal after a batch: its episodes' z, weights and ||g_raw||^2 (Alg. 3 line 6)."""
+        ...
+
+
+_ALGORITHMS: dict[str, Algorithm] = {}
+
+
+def register(algorithm: Algorithm) -> Algorithm:
+    """Add an algorithm to the table under its name (``Config.algo`` selects it)."""
+    _ALGORITHMS[algorithm.name] = algorithm
+    return algorithm
+
+
+def algorithms() -> tuple[str, ...]:
+    """The names of the registered algorithms, in the order of registration."""
+    return tuple(_ALGORITHMS)
+
+
+def get_algorithm(name: str) -> Algorithm:
+    """The registered algorithm called ``name`` (``Config.validated`` has checked it exists)."""
+    return _ALGORITHMS[name]

@@ -1,0 +1,127 @@
+"""The hyper-parameters of one training run, resolved from defaults, the task and the user."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from typing import Any
+
+from offer.core.algorithm import algorithms
+from offer.errors import InputError
+
+ALPHA_SCHEDULES = ("constant", "robbins-monro")
+CRITICS = ("reinforce", "ac")
+PRIMARIES = ("newton", "adam")
+CURVATURES = ("auto", "hessian", "fisher")
+
+
+class ConfigError(InputError):
+    """A configuration value that cannot be used; the message names it."""
+
+
+@dataclass(frozen=True)
+class Config:
+    """Everything a run of Alg. 3 needs besides the task; see docs/config.md for each field.
+
+    ``episodes`` counts iterations of Alg. 3 per run; each samples ``batch_size`` episodes (m),
+    so with m > 1 a run trains on episodes x m episodes (the paper's m = 1 is the default).
+
+    Defaults were chosen on mountain car (8 runs x 10,000 episodes, seed 1, both tasks): a
+    constant alpha of 0.05 beat 0.03, 0.1, 0.15, 0.3, 1.0 and a Robbins-Monro decay from 0.1 on
+    OFFER's combined penalty and PG's normal-event penalty. The proposal starts at 0.5, not p
+    (see docs/design.md s.8.5 and tests/test_secondary.py).
+    """
+
+    algo: str = "offer"
+    critic: str = "reinforce"
+    primary: str = "newton"  # Alg. 4's diagonal Newton step, or "adam" (optax, adam_lr)
+    curvature: str = "auto"  # Newton's H: "hessian" (exact, linear), "fisher" (any); auto picks
+    episodes: int = 10_000
+    batch_size: int = 1
+    gamma: float = 1.0
+    alpha: float = 0.05
+    alpha_schedule: str = "constant"
+    alpha_tau: float = 1000.0
+    alpha_power: float = 0.6
+    damping: float = 1e-2
+    adam_lr: float = 1e-3
+    baseline_lr: float = 0.05
+    critic_lr: float = 0.01
+    critic_lambda: float = 0.9
+    proposal_lr: float = 0.05
+    proposal_b1: float = 0.9
+    proposal_b2: float = 0.999
+    proposal_init: float = 0.5
+    q_min: float = 1e-3
+    eval_every: int = 250
+    eval_episodes: int = 10
+
+    def replace(self, **changes: Any) -> Config:
+        """A copy with some fields changed, validated."""
+        unknown = set(changes) - {f.name for f in dataclasses.fields(self)}
+        if unknown:
+            raise ConfigError(f"unknown config field(s): {', '.join(sorted(unknown))}")
+        typed = {k: _coerce(k, type(getattr(self, k)), v) for k, v in changes.items()}
+        return dataclasses.replace(self, **typed).validated()
+
+    def validated(self) -> Config:
+        """Self, after checking every field; raises ConfigError naming the first bad one."""
+        if self.algo not in algorithms():
+            raise ConfigError(f"unknown algo {self.algo!r}; choose from {', '.join(algorithms())}")
+        if self.critic not in CRITICS:
+            raise ConfigError(f"unknown critic {self.critic!r}; choose from {', '.join(CRITICS)}")
+        for name, choices in (("primary", PRIMARIES), ("curvature", CURVATURES)):
+            if getattr(self, name) not in choices:
+                raise ConfigError(
+                    f"unknown {name} {getattr(self, name)!r}; choose from {', '.join(choices)}"
+                )
+        if self.alpha_schedule not in ALPHA_SCHEDULES:
+            raise ConfigError(
+                f"unknown alpha_schedule {self.alpha_schedule!r}; "
+                f"choose from {', '.join(ALPHA_SCHEDULES)}"
+            )
+        for name in ("episodes", "batch_size", "eval_every", "eval_episodes"):
+            if getattr(self, name) < 1:
+                raise ConfigError(f"{name} must be >= 1, got {getattr(self, name)}")
+        for name in ("alpha", "alpha_tau", "proposal_lr", "adam_lr"):
+            if not getattr(self, name) > 0:
+                raise ConfigError(f"{name} must be > 0, got {getattr(self, name)}")
+        if not 0.5 < self.alpha_power <= 1.0:
+            raise ConfigError(
+                f"alpha_power must be in (0.5, 1] (Robbins-Monro), got {self.alpha_power}"
+            )
+        if self.damping < 0:
+            raise ConfigError(f"damping must be >= 0, got {self.damping}")
+        if not 0.0 < self.gamma <= 1.0:
+            raise ConfigError(f"gamma must be in (0, 1], got {self.gamma}")
+        if not 0.0 < self.baseline_lr <= 1.0:
+            raise ConfigError(f"baseline_lr must be in (0, 1], got {self.baseline_lr}")
+        if not self.critic_lr > 0:
+            raise ConfigError(f"critic_lr must be > 0, got {self.critic_lr}")
+        if not 0.0 <= self.critic_lambda <= 1.0:
+            raise ConfigError(f"critic_lambda must be in [0, 1], got {self.critic_lambda}")
+        for name in ("proposal_b1", "proposal_b2"):
+            if not 0.0 <= getattr(self, name) < 1.0:
+                raise ConfigError(f"{name} must be in [0, 1), got {getattr(self, name)}")
+        if not 0.0 < self.q_min < 0.5:
+            raise ConfigError(f"q_min must be in (0, 0.5), got {self.q_min}")
+        if not self.q_min <= self.proposal_init <= 1.0 - self.q_min:
+            raise ConfigError(
+                f"proposal_init must be a probability in [q_min, 1 - q_min] = "
+                f"[{self.q_min}, {1 - self.q_min}], got {self.proposal_init}"
+            )
+        return self
+
+    def to_dict(self) -> dict[str, Any]:
+        """The fields as a plain dict (for config.json)."""
+        return dataclasses.asdict(self)
+
+
+def _coerce(name: str, kind: type, value: Any) -> Any:
+    """Convert a value (possibly a command-line string) to a field's type."""
+    try:
+        if kind is int and isinstance(value, str):
+            return int(float(value)) if float(value).is_integer() else int(value)
+        return kind(value)
+    except (TypeError, ValueError):
+        raise ConfigError(f"{name} must be {kind.__name__}, got {value!r}") from None

@@ -1,0 +1,107 @@
+"""Sampling one trajectory with pi_theta and fixed environment variables z (Alg. 3 line 2).
+
+Speed (see ``offer bench``): all the episode's randomness is drawn up front (the reset key and
+the policy's noise for every step, see ``policies/base.py``), and the episode is stepped in blocks
+of ``BLOCK`` steps inside a while loop that stops once every episode of the batch
+(``rollout_batch``) has ended, instead of always padding to the cap.
+"""
+
+from __future__ import annotations
+
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+from offer.core.task import Task, is_host
+
+BLOCK = 25
+
+
+class Trajectory(NamedTuple):
+    """A fixed-length trajectory; steps after the episode ended have ``mask`` 0 and penalty 0.
+
+    Their other entries are padding of no meaning: everything downstream is weighted by ``mask``.
+    """
+
+    idx: jax.Array  # int32[T, k] active feature indices of s_t
+    val: jax.Array  # float32[T, k] their values
+    action: jax.Array  # int32[T] (discrete) or float32[T, A] (continuous) a_t
+    dist: jax.Array  # float32[T, A] pi(.|s_t): probabilities (softmax) or mean (Gaussian)
+    penalty: jax.Array  # float32[T] penalty of step t (the negative of r_t)
+    mask: jax.Array  # float32[T] 1 where step t was taken
+    z: jax.Array  # float32[n_z] the episode's environment variables
+
+
+def episode_noise(
+    key: jax.Array, task: Task, horizon: int
+) -> tuple[jax.Array, jax.Array, jax.Array]:
+    """The reset key, the environment-step key and the policy's noise for every (padded) step."""
+    key_reset, key_env, key_policy = jax.random.split(key, 3)
+    padded = -(-horizon // BLOCK) * BLOCK
+    return key_reset, key_env, task.policy.noise(key_policy, padded)
+
+
+def rollout_batch(
+    keys: jax.Array, task: Task, theta: Any, z: jax.Array, owner: jax.Array | None = None
+) -> Trajectory:
+    """Run a batch of episodes (leading axis B) until every one has ended or hit the cap.
+
+    ``keys`` and ``z`` have a leading axis B; episode b follows ``theta[owner[b]]`` (every leaf of
+    the policy's parameters indexed so; ``owner``
+    defaults to ``arange(B)``, i.e. one theta per episode), so runs can share parameters
+    without copying them. The while loop's condition is over the whole batch, which is why the
+    batch is explicit here rather than left to ``vmap``. An environment stepped on the host
+    (``HostEnvironment``, the Gymnasium adapter) rolls the batch out itself, outside any jit.
+    """
+    if is_host(task.env):
+        return task.env.rollout_batch(keys, task, theta, z, owner)
+    env, features, policy = task.env, task.features, task.policy
+    horizon = env.max_steps
+    batch = keys.shape[0]
+    owner = jnp.arange(batch) if owner is None else owner
+    key_reset, key_env, noise = jax.vmap(episode_noise, (0, None, None))(keys, task, horizon)
+
+    def step_one(state, t, noise_t, key_env_b, owner_b):
+        idx, val = features(env.observation(state))
+        params = jax.tree.map(lambda x: x[owner_b], theta)
+        action, dist = policy.act(params, idx, val, noise_t)
+        alive = ~state.done & (t < horizon)
+        new, penalty, _ = env.step(jax.random.fold_in(key_env_b, t), state, action)
+        new = jax.tree.map(lambda a, b: jnp.where(alive, a, b), new, state)
+        record = (idx, val, action, dist, jnp.where(alive, penalty, 0.0), alive.astype(jnp.float32))
+        return new, record
+
+    def step(carry, noise_t):
+        state, t = carry
+        state, record = jax.vmap(step_one, (0, None, 0, 0, 0))(state, t, noise_t, key_env, owner)
+        return (state, t + 1), record
+
+    def block(carry):
+        b, state, buffers = carry
+        block_noise = jnp.swapaxes(jax.lax.dynamic_slice_in_dim(noise, b * BLOCK, BLOCK, 1), 0, 1)
+        (state, _), records = jax.lax.scan(step, (state, b * BLOCK), block_noise)
+        buffers = jax.tree.map(
+            lambda buf, rec: jax.lax.dynamic_update_slice_in_dim(buf, rec, b * BLOCK, 0),
+            buffers,
+            records,
+        )
+        return b + 1, state, buffers
+
+    def running(carry):
+        b, state, _ = carry
+        return (b * BLOCK < horizon) & jnp.any(~state.done)
+
+    state = jax.vmap(env.reset)(key_reset, z)
+    n = noise.shape[1]
+    _, record = jax.eval_shape(step, (state, jnp.zeros((), jnp.int32)), noise[:, 0])
+    buffers = jax.tree.map(lambda r: jnp.zeros((n, *r.shape), r.dtype), record)
+    _, _, buffers = jax.lax.while_loop(running, block, (jnp.zeros((), jnp.int32), state, buffers))
+    idx, val, action, dist, penalty, mask = (jnp.swapaxes(b[:horizon], 0, 1) for b in buffers)
+    return Trajectory(idx, val, action, dist, penalty, mask, z)
+
+
+def rollout(key: jax.Array, task: Task, theta: Any, z: jax.Array) -> Trajectory:
+    """Run one episode of at most ``task.env.max_steps`` steps from a reset with variables z."""
+    batch = rollout_batch(key[None], task, jax.tree.map(lambda x: x[None], theta), z[None])
+    return jax.tree.map(lambda x: x[0], batch)

@@ -1,0 +1,333 @@
+"""OFFER, Alg. 3: sample z ~ f_psi and a trajectory, then the primary and secondary steps.
+
+``make_train(task, config)`` returns pure functions (PureJaxRL-style): per run, ``init(key)`` and
+``learn(state, trajectories)``; over a batch of runs (a leading axis on every leaf of the
+state), ``chunk(states)`` (``eval_every`` iterations of Alg. 3 followed by an evaluation) and
+``evaluate(states)``. The batch is explicit in ``chunk`` so that all runs' episodes are stepped
+together and stop as soon as all have ended (see ``rollout.py``); everything per run is
+vmapped. ``train`` jits them and calls ``chunk`` once per evaluation point, which is where the
+progress bar advances. What the algorithms share is here; what differs (the proposal's start,
+the weights, the proposal's step) is their ``Algorithm`` (``core/algorithm.py``, ``offer.algos``):
+``algo="pg"`` is the same primary optimisation with f = p fixed (so w = 1) and no secondary
+optimisation.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from offer.core.algorithm import get_algorithm
+from offer.core.config import Config, ConfigError
+from offer.core.critics import make_critic
+from offer.core.devices import parallel_over_runs
+from offer.core.evaluate import combine_strata, combined_se, evaluate_strata
+from offer.core.primary import gradient_and_hessian, make_primary
+from offer.core.rollout import Trajectory, rollout_batch
+from offer.core.secondary import (
+    GradNorms,
+    grad_norms_close,
+    grad_norms_init,
+    grad_norms_update,
+    implied_proposal,
+)
+from offer.core.task import Task, is_host
+from offer.policies import Params
+
+
+class RunState(NamedTuple):
+    """Everything one run carries from one iteration of Alg. 3 to the next."""
+
+    key: jax.Array
+    eval_key: jax.Array  # the next evaluation's key
+    last_eval_key: jax.Array  # the key the last evaluation used (to reproduce it, offer evaluate)
+    theta: Params  # the policy's parameters (an array for linear policies, else a pytree)
+    primary: Any  # the primary optimiser's state: Newton's running H_M and i, or Adam's
+    psi: jax.Array
+    opt_state: optax.OptState
+    critic: Any  # the critic's state: Alg. 1's baseline or Alg. 2's weights
+    env_steps: jax.Array
+    grad_norms: GradNorms  # E[w_c^2 ||g_raw||^2] per discrete combination, for f* (secondary)
+
+
+class EvalPoint(NamedTuple):
+    """One evaluation on the original MDP."""
+
+    env_steps: jax.Array
+    penalty: jax.Array
+    penalty_strata: jax.Array
+    eval_se: jax.Array
+    q: jax.Array
+    fstar: jax.Array  # the implied optimal proposal f* (``fstar_names``) from the last chunk
+
+
+@dataclass(frozen=True)
+class Trainer:
+    """The pure per-run functions of ``make_train``."""
+
+    init: Callable[[jax.Array], RunState]  # one run
+    learn: Callable[[RunState, Trajectory], RunState]  # one run, a batch of m trajectories
+    chunk: Callable[[RunState], tuple[RunState, EvalPoint]]  # a batch of runs
+    evaluate: Callable[[RunState], tuple[RunState, EvalPoint]]  # a batch of runs
+    draw: Callable[[RunState], tuple[RunState, jax.Array, jax.Array, jax.Array]]  # a batch
+    learn_batch: Callable[[RunState, Trajectory], RunState]  # a batch of runs
+
+
+POLICY_INIT = 0x9E37  # folded into a run's key for its policy's initial parameters
+
+
+def weighted_mean(w: jax.Array, trees: Params) -> Params:
+    """mean_j w_j x_j over the leading axis of every leaf (Alg. 4 lines 7-8)."""
+    return jax.tree.map(lambda x: jnp.mean(w.reshape(-1, *[1] * (x.ndim - 1)) * x, axis=0), trees)
+
+
+def squared_norms(trees: Params) -> jax.Array:
+    """||g_j||^2 of each trajectory's gradient (a leading axis on every leaf), for Alg. 5."""
+    leaves = jax.tree.leaves(trees)
+    return sum(jnp.sum(x**2, axis=tuple(range(1, x.ndim))) for x in leaves)
+
+
+def chunk_lengths(episodes: int, eval_every: int) -> list[int]:
+    """Iterations between evaluations: ``eval_every`` each, the last one shorter if need be."""
+    full, rest = divmod(episodes, eval_every)
+    return [eval_every] * full + ([rest] if rest else [])
+
+
+def make_train(task: Task, config: Config, chunk_length: int | None = None) -> Trainer:
+    """Build the pure functions of one run of ``config.algo`` on ``task``.
+
+    ``chunk`` runs ``chunk_length`` iterations (default ``config.eval_every``) then evaluates.
+    """
+    chunk_length = config.eval_every if chunk_length is None else chunk_length
+    envvars, policy = task.envvars, task.policy
+    algorithm = get_algorithm(config.algo)
+    optimizer = optax.adam(config.proposal_lr, b1=config.proposal_b1, b2=config.proposal_b2)
+    critic = make_critic(config, envvars.n_strata, task.env.max_steps, policy.dim)
+    primary = make_primary(config, policy)
+
+    def init(key: jax.Array) -> RunState:
+        theta = policy.init(jax.random.fold_in(key, POLICY_INIT))
+        key, eval_key = jax.random.split(key)
+        psi = algorithm.psi_init(envvars, config)
+        return RunState(
+            key,
+            eval_key,
+            eval_key,
+            theta,
+            primary.init(theta),
+            psi,
+            optimizer.init(psi),
+            critic.init(),
+            jnp.zeros((), jnp.int32),
+            grad_norms_init(envvars.n_discrete),
+        )
+
+    def learn(state: RunState, trajs: Trajectory) -> RunState:
+        """Alg. 4 (primary) and Alg. 5 (secondary) on a batch of m trajectories."""
+        strata = jax.vmap(envvars.stratum_index)(trajs.z)
+        u, q, critic_state = critic.advantages(state.critic, trajs, strata)
+        w = algorithm.weights(envvars, state.psi, trajs.z)
+        g_raw, h_raw = jax.vmap(gradient_and_hessian, (None, None, 0, 0, 0, None, None))(
+            policy, state.theta, trajs, u, q, config.gamma, primary.curvature
+        )
+        g = weighted_mean(w, g_raw)
+        h = None if h_raw is None else weighted_mean(w, h_raw)
+        primary_state, d_theta = primary.step(state.primary, g, h)
+        theta = jax.tree.map(jnp.add, state.theta, d_theta)
+        g_sqnorm = squared_norms(g_raw)
+        grad_norms = state.grad_norms
+        if envvars.n_discrete:
+            grad_norms = grad_norms_update(grad_norms, envvars, state.psi, trajs.z, g_sqnorm)
+        psi, opt_state = algorithm.proposal_step(
+            envvars, config, optimizer, state.opt_state, state.psi, trajs.z, w, g_sqnorm
+        )
+        return state._replace(
+            theta=policy.update(theta, trajs),
+            primary=primary_state,
+            psi=psi,
+            opt_state=opt_state,
+            critic=critic_state,
+            env_steps=state.env_steps + jnp.sum(trajs.mask).astype(jnp.int32),
+            grad_norms=grad_norms,
+        )
+
+    def draw(states: RunState) -> tuple[RunState, jax.Array, jax.Array, jax.Array]:
+        """Alg. 3 lines 1-2 for every run: z ~ f_psi and the episodes' keys (runs x m each)."""
+        runs, m = states.key.shape[0], config.batch_size
+        keys = jax.vmap(lambda k: jax.random.split(k, 3))(states.key)
+        z = jax.vmap(
+            lambda k, psi: jax.vmap(envvars.sample_f, (0, None))(jax.random.split(k, m), psi)
+        )(keys[:, 1], states.psi)
+        tau_keys = jax.vmap(lambda k: jax.random.split(k, m))(keys[:, 2])
+        owner = jnp.repeat(jnp.arange(runs), m)
+        return (
+            states._replace(key=keys[:, 0]),
+            tau_keys.reshape(runs * m, -1),
+            z.reshape(runs * m, -1),
+            owner,
+        )
+
+    def learn_batch(states: RunState, trajs: Trajectory) -> RunState:
+        """``learn`` for every run, on its m trajectories (a leading axis of runs x m)."""
+        runs, m = states.key.shape[0], config.batch_size
+        trajs = jax.tree.map(lambda x: x.reshape(runs, m, *x.shape[1:]), trajs)
+        return jax.vmap(learn)(states, trajs)
+
+    def iteration(states: RunState, _: None) -> tuple[RunState, None]:
+        """One pass of Alg. 3's loop for every run: z ~ f_psi, tau ~ pi_theta, then learn."""
+        states, keys, z, owner = draw(states)
+        trajs = rollout_batch(keys, task, states.theta, z, owner)
+        return learn_batch(states, trajs), None
+
+    def evaluate(states: RunState) -> tuple[RunState, EvalPoint]:
+        keys = jax.vmap(jax.random.split)(states.eval_key)
+        strata = evaluate_strata(keys[:, 1], task, states.theta, config.eval_episodes)
+        grad_norms = jax.vmap(grad_norms_close)(states.grad_norms)
+        fstar = jax.vmap(lambda lm: implied_proposal(envvars, lm))(grad_norms.log_mean)
+        point = EvalPoint(
+            states.env_steps,
+            combine_strata(task, strata.mean),
+            strata.mean,
+            combined_se(task, strata.var, config.eval_episodes),
+            jax.vmap(envvars.report)(states.psi),
+            fstar,
+        )
+        states = states._replace(
+            eval_key=keys[:, 0], last_eval_key=keys[:, 1], grad_norms=grad_norms
+        )
+        return states, point
+
+    def chunk(states: RunState) -> tuple[RunState, EvalPoint]:
+        states, _ = jax.lax.scan(iteration, states, None, length=chunk_length)
+        return evaluate(states)
+
+    return Trainer(init, learn, chunk, evaluate, draw, learn_batch)
+
+
+@dataclass(frozen=True)
+class Curves:
+    """Evaluation curves of one algorithm over runs: arrays are (runs, points[, ...])."""
+
+    algo: str
+    episode: np.ndarray  # (points,) iterations of Alg. 3 per run (episodes when m = 1) so far:
+    # 0, eval_every, 2 eval_every, ..., and ``episodes`` last
+    env_steps: np.ndarray  # (runs, points) environment steps used for training so far
+    penalty: np.ndarray  # (runs, points) expected penalty on the original MDP
+    penalty_strata: np.ndarray  # (runs, points, n_strata)
+    eval_se: np.ndarray  # (runs, points) the evaluation's own standard error of ``penalty``
+    q: np.ndarray  # (runs, points, n_reported) the proposal's probabilities (or mean, std)
+    fstar: np.ndarray  # (runs, points, n_fstar) the implied optimal proposal (NaN until seen)
+    final_state: RunState | None = None  # every run's state after the last iteration (host)
+
+
+def host_chunk(
+    task: Task, trainer: Trainer, eval_every: int
+) -> Callable[[RunState], tuple[RunState, EvalPoint]]:
+    """``chunk`` for an environment stepped on the host (Gymnasium): the same jitted draw and
+    learning step around the host's rollout, then an evaluation (rolled out on the host too)."""
+    draw, learn_batch = jax.jit(trainer.draw), jax.jit(trainer.learn_batch)
+
+    def chunk(states: RunState) -> tuple[RunState, EvalPoint]:
+        for _ in range(eval_every):
+            states, keys, z, owner = draw(states)
+            states = learn_batch(states, rollout_batch(keys, task, states.theta, z, owner))
+        return trainer.evaluate(states)
+
+    return chunk
+
+
+def run_keys(seed: int, runs: int) -> jax.Array:
+    """One PRNG key per run; the same for every algorithm (common random numbers)."""
+    return jax.random.split(jax.random.PRNGKey(seed), runs)
+
+
+class Snapshot(NamedTuple):
+    """Where a training run stands: its state after the last chunk and every point so far."""
+
+    state: RunState
+    points: list[EvalPoint]  # the initial evaluation, then one per chunk done
+
+
+def train(
+    task: Task,
+    config: Config,
+    runs: int,
+    seed: int = 0,
+    progress: Callable[[int], None] | None = None,
+    devices: int | None = None,
+    resume: Snapshot | None = None,
+    after_chunk: Callable[[Snapshot], bool] | None = None,
+) -> Curves:
+    """Train ``runs`` independent runs of Alg. 3 (vmapped) and return their evaluation curves.
+
+    ``progress(episodes)`` is called after each chunk with the episodes done per run; runs are
+    split over at most ``devices`` devices (``parallel_over_runs``), which does not change them.
+    ``after_chunk(Snapshot)`` (checkpoints, interruptions) is called after each chunk and may
+    return True to stop there: the curves then end at that point. ``resume`` continues from a
+    ``Snapshot`` (a checkpoint): the rest of the run is the same as an uninterrupted one.
+    """
+    config = config.validated()
+    if runs < 1:
+        raise ConfigError(f"runs must be >= 1, got {runs}")
+    trainer = make_train(task, config)
+    states = jax.jit(jax.vmap(trainer.init))(run_keys(seed, runs))
+    if resume is not None:
+        states = jax.tree.map(jnp.asarray, resume.state)
+    lengths = chunk_lengths(config.episodes, config.eval_every)
+    chunks = {}  # one compiled chunk per length: eval_every, and a shorter last one if needed
+    for length in set(lengths):
+        part = trainer if length == config.eval_every else make_train(task, config, length)
+        if is_host(task.env):
+            chunks[length] = host_chunk(task, part, length)
+        else:
+            chunks[length], _ = parallel_over_runs(part.chunk, states, devices)
+    if is_host(task.env):
+        evaluate = trainer.evaluate
+    else:
+        evaluate, states = parallel_over_runs(trainer.evaluate, states, devices)
+    if resume is None:
+        state, first = evaluate(states)
+        points = [jax.device_get(first)]
+        if np.any(points[0].penalty < 0):
+            warnings.warn(
+                f"{task.name}: the initial policy's expected penalty is negative "
+                f"({float(points[0].penalty.min()):.4g}); Alg. 4's curvature estimate needs "
+                "non-negative penalties (costs), so its steps may go the wrong way: give the "
+                "task a penalty that is a cost (see docs/your-own-simulator.md)",
+                stacklevel=2,
+            )
+    else:
+        state, points = states, list(resume.points)
+    for length in lengths[len(points) - 1 :]:
+        state, point = chunks[length](state)
+        points.append(jax.device_get(point))
+        if progress is not None:
+            progress(sum(lengths[: len(points) - 1]))
+        if after_chunk is not None and after_chunk(Snapshot(state, points)):
+            break
+    return curves_of(config.algo, lengths, points, jax.device_get(state))
+
+
+def curves_of(
+    algo: str, lengths: list[int], points: list[EvalPoint], state: RunState | None
+) -> Curves:
+    """The Curves of the evaluation points so far (the first ``len(points)`` of the run)."""
+    stacked = jax.tree.map(lambda *xs: np.stack(xs, axis=1), *points)
+    return Curves(
+        algo=algo,
+        episode=np.concatenate([[0], np.cumsum(lengths)])[: len(points)].astype(np.int64),
+        env_steps=stacked.env_steps,
+        penalty=stacked.penalty,
+        penalty_strata=stacked.penalty_strata,
+        eval_se=stacked.eval_se,
+        q=stacked.q,
+        fstar=stacked.fstar,
+        final_state=state,
+    )

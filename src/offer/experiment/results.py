@@ -1,0 +1,194 @@
+"""A run directory: config.json, curves.csv and summary.json (written once, loaded back)."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from offer.core.task import Task
+from offer.core.train import Curves
+from offer.errors import InputError
+from offer.experiment.provenance import versions
+from offer.experiment.stats import summary
+
+RESULT_FILES = ("config.json", "curves.csv", "summary.json")
+
+
+class ResultsExistError(InputError, FileExistsError):
+    """The output directory already holds results."""
+
+
+class NotResultsError(InputError, FileNotFoundError):
+    """A directory that does not hold (all of) what a results directory must."""
+
+
+def check_writable(out: Path, force: bool) -> None:
+    """Refuse an output directory that already holds results, unless ``force``."""
+    if out.exists() and not out.is_dir():
+        raise ResultsExistError(f"output path {out} exists and is not a directory")
+    held = [f for f in (*RESULT_FILES, "params", "run.json", "checkpoints") if (out / f).exists()]
+    if held and not force:
+        raise ResultsExistError(
+            f"output directory {out} already holds results ({', '.join(held)}); "
+            "choose another --out, continue it with --resume, or pass --force to overwrite"
+        )
+
+
+def curve_rows(task: Task, curves: Curves) -> list[dict[str, Any]]:
+    """One row per run x evaluation point: algo, run, episode, env_steps, penalties, the learned
+    proposal (``q_``) and the implied optimal one (``fstar_``, NaN before its values are seen)."""
+    strata = task.envvars.stratum_names()
+    rows = []
+    for run in range(curves.penalty.shape[0]):
+        for point, episode in enumerate(curves.episode):
+            row: dict[str, Any] = {
+                "algo": curves.algo,
+                "run": run,
+                "episode": int(episode),
+                "env_steps": int(curves.env_steps[run, point]),
+                "penalty": float(curves.penalty[run, point]),
+                "eval_se": float(curves.eval_se[run, point]),
+            }
+            for s, label in enumerate(strata):
+                row[f"penalty_{label}"] = float(curves.penalty_strata[run, point, s])
+            for v, name in enumerate(task.envvars.report_names()):
+                row[f"q_{name}"] = float(curves.q[run, point, v])
+            for v, name in enumerate(task.envvars.fstar_names()):
+                row[f"fstar_{name}"] = float(curves.fstar[run, point, v])
+            rows.append(row)
+    return rows
+
+
+def summarise(task: Task, curves: Curves) -> dict[str, Any]:
+    """Final combined and per-stratum penalties (mean, standard error and median over runs),
+    final q and f*.
+
+    ``penalty.eval_se`` is the part of the combined mean's uncertainty that comes from the
+    evaluation episodes alone: sqrt(sum_r eval_se_r^2) / runs.
+    """
+    runs = curves.penalty.shape[0]
+
+    out: dict[str, Any] = {
+        "runs": runs,
+        "episodes": int(curves.episode[-1]),
+        "env_steps": summary(curves.env_steps[:, -1]),
+        "penalty": {
+            **summary(curves.penalty[:, -1]),
+            "eval_se": float(np.sqrt(np.sum(curves.eval_se[:, -1] ** 2)) / runs),
+        },
+    }
+    for s, label in enumerate(task.envvars.stratum_names()):
+        out[f"penalty_{label}"] = summary(curves.penalty_strata[:, -1, s])
+    for v, name in enumerate(task.envvars.report_names()):
+        out[f"q_{name}"] = summary(curves.q[:, -1, v])
+    for v, name in enumerate(task.envvars.fstar_names()):
+        out[f"fstar_{name}"] = summary(curves.fstar[:, -1, v])
+    return out
+
+
+def save_results(
+    out: str | Path,
+    task: Task,
+    config: dict[str, Any],
+    all_curves: list[Curves],
+    force: bool = False,
+) -> Path:
+    """Write config.json, curves.csv and summary.json into ``out`` (each file atomically)."""
+    out = Path(out)
+    check_writable(out, force)
+    out.mkdir(parents=True, exist_ok=True)
+    rows = [row for curves in all_curves for row in curve_rows(task, curves)]
+    _atomic_write(
+        out / "config.json",
+        json.dumps({**config, "task": task.name, "versions": versions()}, indent=2),
+    )
+    with _atomic(out / "curves.csv") as tmp, open(tmp, "w", newline="") as fh:
+        writer = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        writer.writeheader()
+        writer.writerows(rows)
+    _atomic_write(
+        out / "summary.json", json.dumps({c.algo: summarise(task, c) for c in all_curves}, indent=2)
+    )
+    return out
+
+
+def load_results(out: str | Path) -> dict[str, Any]:
+    """Read a run directory back: config, summary and curves (column name -> numpy array)."""
+    out = Path(out)
+    missing = [f for f in RESULT_FILES if not (out / f).exists()]
+    if missing:
+        raise NotResultsError(f"{out} is not a results directory (missing {', '.join(missing)})")
+    with open(out / "curves.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    columns = {k: np.array([r[k] for r in rows]) for k in rows[0]}
+    curves = {
+        k: (
+            v
+            if k == "algo"
+            else v.astype(np.int64 if k in ("run", "episode", "env_steps") else np.float64)
+        )
+        for k, v in columns.items()
+    }
+    return {
+        "config": json.loads((out / "config.json").read_text()),
+        "summary": json.loads((out / "summary.json").read_text()),
+        "curves": curves,
+    }
+
+
+def curves_of_results(out: str | Path) -> dict[str, Curves]:
+    """The curves of a results directory (``load_results``) as ``Curves`` per algorithm, the
+    inverse of ``curve_rows`` (without the final states)."""
+    columns = load_results(out)["curves"]
+    strata = [c for c in columns if c.startswith("penalty_")]
+    qs = [c for c in columns if c.startswith("q_")]
+    fstars = [c for c in columns if c.startswith("fstar_")]
+    found = {}
+    for algo in dict.fromkeys(columns["algo"]):
+        sel = columns["algo"] == algo
+        runs = np.unique(columns["run"][sel]).size
+
+        def grid(names: list[str], sel: np.ndarray = sel, runs: int = runs) -> np.ndarray:
+            empty = np.zeros((runs, int(sel.sum()) // runs, 0))
+            parts = [columns[n][sel].reshape(runs, -1, 1) for n in names]
+            return np.concatenate(parts, axis=-1) if parts else empty
+
+        found[algo] = Curves(
+            algo=algo,
+            episode=columns["episode"][sel].reshape(runs, -1)[0],
+            env_steps=columns["env_steps"][sel].reshape(runs, -1),
+            penalty=columns["penalty"][sel].reshape(runs, -1),
+            penalty_strata=grid(strata),
+            eval_se=columns["eval_se"][sel].reshape(runs, -1),
+            q=grid(qs),
+            fstar=grid(fstars),
+        )
+    return found
+
+
+class _atomic:
+    """Context manager yielding a temporary path that replaces ``path`` on success."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.tmp = path.with_name(f".{path.name}.tmp")
+
+    def __enter__(self) -> Path:
+        return self.tmp
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is None:
+            os.replace(self.tmp, self.path)
+        elif self.tmp.exists():
+            self.tmp.unlink()
+
+
+def _atomic_write(path: Path, text: str) -> None:
+    """Write text to path atomically."""
+    with _atomic(path) as tmp:
+        tmp.write_text(text)

@@ -1,0 +1,181 @@
+"""Train several algorithms on one task and write a results directory with its figure.
+
+While training, every ``checkpoint_every`` evaluation points (and at the end) the whole state of
+each run is checkpointed with the curves so far (``checkpoint.CheckpointStore``), so that
+``resume=True`` continues a stopped run (killed, or interrupted through ``stop``) from its last
+checkpoint to exactly the numbers of an uninterrupted one. ``run.json``, written before training,
+is the run's record that ``offer run --resume`` reads.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import jax
+import numpy as np
+
+from offer.core.config import Config
+from offer.core.task import Task
+from offer.core.train import Curves, Snapshot, chunk_lengths, curves_of, make_train, run_keys, train
+from offer.errors import InputError
+from offer.experiment.checkpoint import CHECKPOINTS, PARAMS, CheckpointStore, save_params
+from offer.experiment.plots import plot_results
+from offer.experiment.results import check_writable, save_results
+
+ProgressFactory = Callable[[str, int], Callable[[int], None]]
+RECORD = "run.json"
+CHECKPOINT_EVERY = 4  # evaluation points between checkpoints (see docs/cli.md for its cost)
+RUNS = 48  # the paper's: "All results are averaged over 48 runs"
+
+
+class Stopped(Exception):
+    """Work stopped early at a request (a signal); what was done is kept. ``signal`` is the
+    signal's number where one asked for it (the command line exits with 128 + it)."""
+
+    signal: int | None = None
+
+
+class Interrupted(Stopped):
+    """Training stopped early at a request (a signal); what was done is saved."""
+
+    def __init__(self, out: Path, algo: str, episode: int, episodes: int) -> None:
+        super().__init__(
+            f"stopped {algo} at episode {episode} of {episodes}; "
+            f"the results so far are in {out}/; continue with: offer run --resume {out}"
+        )
+
+
+class NonFiniteError(ArithmeticError):
+    """A run's parameters or penalties stopped being finite numbers; the message says where."""
+
+
+def check_finite(now: Snapshot, algo: str, episode: int, store: CheckpointStore) -> None:
+    """Raise ``NonFiniteError`` naming the algorithm, run, episode and quantity if anything the
+    run carries (theta, psi, the evaluated penalty) is NaN or infinite."""
+    point = now.points[-1]
+    quantities = {
+        "theta (policy parameters)": now.state.theta,
+        "psi (proposal parameters)": now.state.psi,
+        "evaluated penalty": point.penalty,
+    }
+    for what, tree in quantities.items():
+        leaves = [np.asarray(x).reshape(np.shape(x)[0], -1) for x in jax.tree.leaves(tree)]
+        values = np.concatenate(leaves, axis=1)
+        bad = np.flatnonzero(~np.all(np.isfinite(values), axis=1))
+        if bad.size:
+            steps = store.manager.all_steps()
+            kept = f"checkpoint {max(steps)} in {store.path}" if steps else "no checkpoint yet"
+            raise NonFiniteError(
+                f"{algo}: run {int(bad[0])} has a non-finite {what} by episode {episode} "
+                f"({bad.size} run(s) in all); training stopped, the last finite state is kept "
+                f"({kept}); a smaller step size (--set alpha=...) may help"
+            )
+
+
+def record_of(task: Task, configs: list[Config], runs: int, seed: int, spec: str | None) -> dict:
+    """What defines the run: enough to re-run it (``--config``) or continue it (``--resume``)."""
+    record: dict[str, Any] = {
+        "task": task.name,
+        "runs": runs,
+        "seed": seed,
+        "configs": [c.to_dict() for c in configs],
+        "envvars": task.envvars.describe(),
+        "policy": task.policy.describe(),
+    }
+    if spec is not None:
+        record["task_spec"] = spec
+    return record
+
+
+def train_and_save(
+    task: Task,
+    configs: list[Config],
+    runs: int,
+    seed: int,
+    out: Path,
+    force: bool = False,
+    progress: ProgressFactory | None = None,
+    label: str = "",
+    spec: str | None = None,
+    checkpoint_every: int = CHECKPOINT_EVERY,
+    resume: bool = False,
+    stop: Callable[[], bool] | None = None,
+) -> tuple[dict[str, Curves], dict[str, float]]:
+    """Train every config, write ``out`` (results, final parameters, figure.png); return curves
+    and seconds. ``spec`` is how the task was named (e.g. ``file.py:function``), for loading.
+
+    ``stop()`` is asked after every chunk; when it says True, the points so far are saved (a
+    checkpoint, curves.csv and summary.json) and ``Interrupted`` is raised.
+    """
+    if checkpoint_every < 1:
+        raise InputError(f"checkpoint_every must be >= 1, got {checkpoint_every}")
+    if not resume:
+        check_writable(out, force)
+        for stale in (CHECKPOINTS, PARAMS, "evaluations"):  # a new run: nothing of an old one
+            shutil.rmtree(out / stale, ignore_errors=True)
+    try:  # fail now, not after training, if it cannot be made
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise InputError(f"cannot create the output directory {out}: {err}") from None
+    record = record_of(task, configs, runs, seed, spec)
+    (out / RECORD).write_text(json.dumps(record, indent=2))
+    curves, timings = {}, {}
+    for config in configs:
+        start = time.perf_counter()
+        store = CheckpointStore(out, config.algo, fresh=not resume)
+        lengths = chunk_lengths(config.episodes, config.eval_every)
+        done = store.latest(_abstract_state(task, config, runs, seed)) if resume else None
+        stopped = False
+
+        def after_chunk(now: Snapshot, store=store, lengths=lengths, algo=config.algo) -> bool:
+            nonlocal stopped
+            count = len(now.points) - 1
+            check_finite(now, algo, int(sum(lengths[:count])), store)
+            stopped = stop is not None and stop() and count < len(lengths)
+            if stopped or count % checkpoint_every == 0 or count == len(lengths):
+                store.save(now)
+            return stopped
+
+        if done is not None and len(done.points) - 1 == len(lengths):  # finished before
+            curves[config.algo] = curves_of(config.algo, lengths, done.points, done.state)
+        else:
+            bar = (
+                progress(f"{label}{task.name} {config.algo}", config.episodes) if progress else None
+            )
+            curves[config.algo] = train(
+                task, config, runs, seed, bar, resume=done, after_chunk=after_chunk
+            )
+        timings[config.algo] = round(time.perf_counter() - start, 2)
+        if stopped:
+            _save(out, task, record, curves, timings, force=True, final=False)
+            episode = int(curves[config.algo].episode[-1])
+            raise Interrupted(out, config.algo, episode, config.episodes)
+    _save(out, task, record, curves, timings, force=True, final=True)  # checked at the start
+    return curves, timings
+
+
+def _abstract_state(task: Task, config: Config, runs: int, seed: int) -> Any:
+    """The shapes and dtypes of a run's state, to restore a checkpoint into."""
+    return jax.eval_shape(jax.vmap(make_train(task, config).init), run_keys(seed, runs))
+
+
+def _save(
+    out: Path,
+    task: Task,
+    record: dict,
+    curves: dict[str, Curves],
+    timings: dict[str, float],
+    force: bool,
+    final: bool,
+) -> None:
+    """Write the results (and, at the end of a run, the final parameters and the figure)."""
+    save_results(out, task, {**record, "wall_time_s": timings}, list(curves.values()), force=force)
+    if final:
+        for algo, c in curves.items():
+            save_params(out, algo, c.final_state)
+    plot_results(out)

@@ -1,0 +1,162 @@
+"""Saved policies and proposals: loading a results directory's final parameters, evaluating them.
+
+Loading needs only ``offer`` and the task: the results directory's ``config.json`` names it (a
+built-in or registered name, or the ``file.py:function`` / ``module:function`` it was loaded
+from).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from offer.core.evaluate import combine_strata, combined_se, evaluate_strata
+from offer.core.task import Task, is_host
+from offer.envvars import Product, importance_weight
+from offer.errors import InputError
+from offer.experiment.checkpoint import restore_params
+from offer.tasks.loading import load_task
+from offer.tasks.mlp import with_policy
+
+
+def task_of(out: str | Path) -> Task:
+    """The task a results directory was trained on, from its config.json."""
+    config = json.loads((Path(out) / "config.json").read_text())
+    task = load_task(config.get("task_spec", config["task"]))
+    if "policy" in config:
+        task = with_policy(task, config["policy"])
+    variables = config.get("envvars", {}).get("variables", {})
+    flags = {n: v["p"] for n, v in variables.items() if v.get("family") == "bernoulli"}
+    return task.with_p(**flags) if flags else task  # the true p the run was trained under
+
+
+class NoSuchRunError(InputError, IndexError):
+    """A run number outside the results directory's runs."""
+
+
+def _run(values: np.ndarray, run: int, out: str | Path) -> np.ndarray:
+    if not 0 <= run < values.shape[0]:
+        raise NoSuchRunError(f"{out} has runs 0..{values.shape[0] - 1}, not {run}")
+    return values[run]
+
+
+@dataclass(frozen=True, eq=False)
+class SavedPolicy:
+    """A trained policy: ``act(obs, key) -> action`` on the task's raw observations."""
+
+    task: Task
+    theta: Any  # the policy's parameters (an array for linear policies, else a pytree)
+
+    def act(self, obs: jax.Array, key: jax.Array) -> jax.Array:
+        """An action drawn from pi_theta(.|obs)."""
+        return _act(self, jnp.asarray(obs, jnp.float32), key)
+
+    def dist(self, obs: jax.Array) -> jax.Array:
+        """pi(.|obs): action probabilities (softmax) or the mean action (Gaussian)."""
+        idx, val = self.task.features(jnp.asarray(obs, jnp.float32))
+        noise = self.task.policy.noise(jax.random.PRNGKey(0), 1)[0]
+        return self.task.policy.act(self.theta, idx, val, noise)[1]
+
+
+def _act(policy: SavedPolicy, obs: jax.Array, key: jax.Array) -> jax.Array:
+    idx, val = policy.task.features(obs)
+    noise = policy.task.policy.noise(key, 1)[0]
+    return policy.task.policy.act(policy.theta, idx, val, noise)[0]
+
+
+@dataclass(frozen=True, eq=False)
+class SavedProposal:
+    """A learned proposal f_psi over the task's environment variables."""
+
+    envvars: Product
+    psi: jax.Array
+
+    def sample(self, key: jax.Array) -> dict[str, jax.Array]:
+        """z ~ f_psi, as a dict by name."""
+        return self.envvars.unflatten(self.envvars.sample_f(key, self.psi))
+
+    def log_prob(self, z: dict[str, Any]) -> jax.Array:
+        """log f_psi(z) for z given as a dict by name."""
+        return self.envvars.log_f(self.psi, self.envvars.flatten(z))
+
+    def weight(self, z: dict[str, Any]) -> jax.Array:
+        """The importance weight p(z)/f_psi(z)."""
+        flat = self.envvars.flatten(z)
+        return importance_weight(self.envvars.log_p(flat), self.envvars.log_f(self.psi, flat))
+
+    def report(self) -> dict[str, float]:
+        """The reported parameters (probabilities, or mean and std), as ``q_<name>`` reads."""
+        values = np.asarray(self.envvars.report(self.psi))
+        return dict(zip(self.envvars.report_names(), values.tolist(), strict=True))
+
+
+def load_policy(out: str | Path, algo: str = "offer", run: int = 0) -> SavedPolicy:
+    """Run ``run``'s final policy of ``algo`` in the results directory ``out``."""
+    saved = restore_params(out, algo)["theta"]
+    theta = jax.tree.map(lambda x: jnp.asarray(_run(np.asarray(x), run, out)), saved)
+    return SavedPolicy(task_of(out), theta)
+
+
+def load_proposal(out: str | Path, algo: str = "offer", run: int = 0) -> SavedProposal:
+    """Run ``run``'s final proposal f_psi of ``algo`` in the results directory ``out``."""
+    psi = _run(np.asarray(restore_params(out, algo)["psi"]), run, out)
+    return SavedProposal(task_of(out).envvars, jnp.asarray(psi))
+
+
+def evaluate_saved(
+    out: str | Path,
+    p: dict[str, float] | None = None,
+    episodes: int | None = None,
+    task: Any | None = None,
+) -> dict[str, Any]:
+    """Evaluate every algorithm's saved final policies under the run's own true p (or under other
+    true probabilities ``p``): per algorithm, the combined and per-stratum penalties (mean and s.e.
+    over runs, and the evaluation's own s.e.), with ``episodes`` per stratum (default: the run's).
+
+    The keys are those of the run's own last evaluation, so with the run's p and episodes this
+    reproduces it exactly; under another p the same episodes are combined with the new p.
+    ``task`` evaluates the policies on another task with the same policy and variables (say, the
+    faithful penalty of a task whose penalty was changed for training).
+    """
+    out = Path(out)
+    record = json.loads((out / "config.json").read_text())
+    task = task_of(out) if task is None else task
+    task = task.with_p(**p) if p else task
+    table: dict[str, Any] = {"p": p or {}, "algos": {}}
+    for config in record["configs"]:
+        algo = config["algo"]
+        saved = restore_params(out, algo)
+        n = int(episodes or config["eval_episodes"])
+        theta = jax.tree.map(jnp.asarray, saved["theta"])
+        if "last_eval_key" not in saved["state"]:
+            raise InputError(
+                f"{out} was saved by an older offer, without the key of its last evaluation"
+            )
+        keys = jnp.asarray(saved["state"]["last_eval_key"])
+        run = lambda k, th, n=n: evaluate_strata(k, task, th, n)  # noqa: E731
+        strata = (run if is_host(task.env) else jax.jit(run))(keys, theta)
+        combined = np.asarray(combine_strata(task, strata.mean))
+        se = np.asarray(combined_se(task, strata.var, n))
+        runs = combined.shape[0]
+
+        def mean_se(x: np.ndarray, runs: int = runs) -> dict[str, float]:
+            spread = float(np.std(x, ddof=1) / np.sqrt(runs)) if runs > 1 else float("nan")
+            return {"mean": float(np.mean(x)), "se": spread}
+
+        row = {
+            "runs": runs,
+            "episodes_per_stratum": n,
+            "penalty": {**mean_se(combined), "eval_se": float(np.sqrt(np.sum(se**2)) / runs)},
+            "per_run": combined.tolist(),
+        }
+        for s, label in enumerate(task.envvars.stratum_names()):
+            per_run = np.asarray(strata.mean)[:, s]
+            row[f"penalty_{label}"] = {**mean_se(per_run), "per_run": per_run.tolist()}
+        table["algos"][algo] = row
+    return table

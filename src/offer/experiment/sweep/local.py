@@ -1,0 +1,380 @@
+"""``offer sweep``: a grid of tasks x hyper-parameters x seeds, each cell an ``offer run``.
+
+A spec (TOML, read with ``tomllib``) names ``tasks`` (built-in names, ``file.py:function`` or
+``module:function``), ``algos``, ``runs``, ``seeds``, a ``[grid]`` of ``offer.Config`` fields
+(their cartesian product), optional fixed ``[config]`` fields for every cell, optional explicit
+``[[cells]]`` (each a table of Config fields, swept like one point of the grid) and, for Ray,
+``num_cpus`` and ``max_retries``. Everything is checked before anything runs (``load_spec``).
+
+Each cell is an ordinary results directory (``offer run``'s format: ``offer plot``, ``offer
+evaluate``, ``--resume`` work on it) named from its parameters; ``sweep.json`` indexes them with
+their status, error, timestamps and wall time. A finished cell is never recomputed; a cell
+stopped part-way continues from its checkpoint. Backends: ``local`` (the cells one after
+another in this process) and ``ray`` (``sweep_ray.py``), which give the same numbers.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import itertools
+import json
+import re
+import time
+import tomllib
+import traceback
+from collections.abc import Callable
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any
+
+from offer.core.algorithm import algorithms
+from offer.core.config import Config, ConfigError
+from offer.core.task import first_line
+from offer.errors import InputError
+from offer.experiment.run import RECORD, RUNS, Interrupted, Stopped, train_and_save
+from offer.tasks.loading import load_task
+
+INDEX = "sweep.json"
+SPEC_COPY = "sweep.toml"
+KEYS = {"tasks", "algos", "runs", "seeds", "grid", "config", "cells", "num_cpus", "max_retries"}
+
+
+class SweepError(InputError):
+    """A sweep spec that cannot be run; the message names the problem (exit status 2)."""
+
+
+class SweepStopped(Stopped):
+    """A stop signal arrived between two cells: the finished ones are kept."""
+
+    def __init__(self, done: int, total: int) -> None:
+        super().__init__(
+            f"stopped the sweep after {done} of {total} cells; run the same command to go on"
+        )
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One point of the sweep: a task, a seed and the Config fields it sets."""
+
+    task: str
+    seed: int
+    params: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def name(self) -> str:
+        """The cell's directory name: task, parameters and seed (a task given as a file or
+        module gets a short hash of its spec, so that two files' ``make`` stay apart)."""
+        task = self.task
+        if ":" in task:
+            digest = hashlib.sha1(task.encode()).hexdigest()[:6]
+            task = f"{Path(task.rpartition(':')[0]).stem}.{task.rpartition(':')[2]}-{digest}"
+        task = re.sub(r"[^\w.-]+", "_", task)
+        parts = [task] + [f"{k}={_text(v)}" for k, v in sorted(self.params.items())]
+        return re.sub(r"[^\w.=,+-]+", "_", "--".join(parts + [f"seed={self.seed}"]))
+
+
+def _text(value: Any) -> str:
+    return f"{value:g}" if isinstance(value, float) else str(value)
+
+
+@dataclass(frozen=True)
+class Spec:
+    """A validated sweep spec (``load_spec``)."""
+
+    tasks: tuple[str, ...]
+    algos: tuple[str, ...]
+    runs: int
+    seeds: tuple[int, ...]
+    points: tuple[dict[str, Any], ...]  # the grid's product, then the explicit cells
+    config: dict[str, Any]
+    num_cpus: float = 1.0
+    max_retries: int = 2
+
+    def cells(self) -> list[Cell]:
+        """Every cell: tasks x points x seeds."""
+        return [
+            Cell(t, s, dict(p))
+            for t, p, s in itertools.product(self.tasks, self.points, self.seeds)
+        ]
+
+
+def _check_fields(table: Any, where: str) -> dict[str, Any]:
+    if not isinstance(table, dict):
+        raise SweepError(f"{where} must be a table of Config fields, got {table!r}")
+    names = {f.name for f in fields(Config)} - {"algo"}
+    unknown = sorted(set(table) - names)
+    if unknown:
+        raise SweepError(f"{where}: unknown Config field(s) {', '.join(unknown)}")
+    return dict(table)
+
+
+def _check_value(name: str, value: Any, where: str) -> None:
+    """A Config field's value, checked by Config itself (types and ranges)."""
+    kind = type(getattr(Config(), name))
+    if kind is bool or isinstance(value, bool) != (kind is bool):
+        raise SweepError(f"{where}: {name} = {value!r} is not a {kind.__name__}")
+    if kind in (int, float) and not isinstance(value, int | float):
+        raise SweepError(f"{where}: {name} = {value!r} is not a number")
+    if kind is int and isinstance(value, float) and not value.is_integer():
+        raise SweepError(f"{where}: {name} = {value!r} is not an integer")
+    if kind is str and not isinstance(value, str):
+        raise SweepError(f"{where}: {name} = {value!r} is not a string")
+    try:
+        Config().replace(**{name: value})
+    except ConfigError as err:
+        raise SweepError(f"{where}: {err}") from None
+
+
+def _int_list(spec: dict[str, Any], key: str, default: list[int] | None = None) -> list[int]:
+    value = spec.get(key, default)
+    if isinstance(value, int) and not isinstance(value, bool):
+        value = [value]
+    ok = (
+        isinstance(value, list)
+        and value
+        and all(isinstance(v, int) and not isinstance(v, bool) for v in value)
+    )
+    if not ok:
+        raise SweepError(f"{key} must be a non-empty list of integers, got {value!r}")
+    return value
+
+
+def parse_spec(spec: dict[str, Any], check_task: Callable[[str], None] | None = None) -> Spec:
+    """Validate a spec's fields (a dict from TOML); ``check_task`` raises for an unknown task."""
+    unknown = sorted(set(spec) - KEYS)
+    if unknown:
+        raise SweepError(
+            f"unknown sweep key(s) {', '.join(unknown)}; known: {', '.join(sorted(KEYS))}"
+        )
+    tasks = spec.get("tasks")
+    if isinstance(tasks, str):
+        tasks = [tasks]
+    if not (isinstance(tasks, list) and tasks and all(isinstance(t, str) for t in tasks)):
+        raise SweepError(f"tasks must be a non-empty list of task names, got {tasks!r}")
+    for task in tasks:
+        if check_task is not None:
+            check_task(task)
+    algos = spec.get("algos", ["offer", "pg"])
+    if isinstance(algos, str):
+        algos = [algos]
+    if not (isinstance(algos, list) and algos and all(a in algorithms() for a in algos)):
+        raise SweepError(
+            f"algos must be a non-empty list of {', '.join(algorithms())}, got {algos!r}"
+        )
+    if len(set(algos)) != len(algos):
+        raise SweepError(f"algos lists an algorithm twice: {algos}")
+    runs = spec.get("runs", RUNS)
+    if not (isinstance(runs, int) and not isinstance(runs, bool) and runs >= 1):
+        raise SweepError(f"runs must be an integer >= 1, got {runs!r}")
+    seeds = _int_list(spec, "seeds", [0])
+    if len(set(seeds)) != len(seeds):
+        raise SweepError(f"seeds lists a seed twice: {seeds}")
+    fixed = _check_fields(spec.get("config", {}), "[config]")
+    for name, value in fixed.items():
+        _check_value(name, value, "[config]")
+    grid = _check_fields(spec.get("grid", {}), "[grid]")
+    for name, values in grid.items():
+        if not isinstance(values, list) or not values:
+            raise SweepError(f"[grid] {name} must be a non-empty list of values, got {values!r}")
+        for value in values:
+            _check_value(name, value, f"[grid] {name}")
+        if len(set(map(repr, values))) != len(values):
+            raise SweepError(f"[grid] {name} lists a value twice: {values}")
+    clash = sorted(set(grid) & set(fixed))
+    if clash:
+        raise SweepError(f"{', '.join(clash)} both in [grid] and in [config]")
+    names = sorted(grid)
+    points = [
+        dict(zip(names, combo, strict=True))
+        for combo in itertools.product(*(grid[n] for n in names))
+    ]
+    explicit = spec.get("cells", [])
+    if not isinstance(explicit, list):
+        raise SweepError(f"cells must be a list of tables ([[cells]]), got {explicit!r}")
+    for i, cell in enumerate(explicit):
+        table = _check_fields(cell, f"[[cells]] {i + 1}")
+        for name, value in table.items():
+            _check_value(name, value, f"[[cells]] {i + 1}")
+        points.append(table)
+    if not grid and "grid" in spec and not explicit:
+        raise SweepError("[grid] is empty: give at least one field with a list of values")
+    if not points:
+        points = [{}]
+    num_cpus = spec.get("num_cpus", 1)
+    if not (isinstance(num_cpus, int | float) and not isinstance(num_cpus, bool) and num_cpus > 0):
+        raise SweepError(f"num_cpus must be a number > 0, got {num_cpus!r}")
+    retries = spec.get("max_retries", 2)
+    if not (isinstance(retries, int) and not isinstance(retries, bool) and retries >= 0):
+        raise SweepError(f"max_retries must be an integer >= 0, got {retries!r}")
+    result = Spec(
+        tuple(tasks),
+        tuple(algos),
+        runs,
+        tuple(seeds),
+        tuple(points),
+        fixed,
+        float(num_cpus),
+        retries,
+    )
+    names_seen = [c.name for c in result.cells()]
+    if len(set(names_seen)) != len(names_seen):
+        twice = sorted({n for n in names_seen if names_seen.count(n) > 1})
+        raise SweepError(
+            f"two cells would be the same: {twice[0]} (a [[cells]] entry repeats the grid?)"
+        )
+    return result
+
+
+def load_spec(path: str | Path) -> Spec:
+    """Read and validate a TOML spec; every task is built once to check it."""
+    path = Path(path)
+    if not path.is_file():
+        raise SweepError(f"no such sweep spec: {path}")
+    try:
+        spec = tomllib.loads(path.read_text())
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
+        raise SweepError(f"{path} is not valid TOML: {err}") from None
+
+    def check_task(name: str) -> None:
+        try:
+            load_task(name)
+        except Exception as err:  # noqa: BLE001 - any failure to build it is reported
+            raise SweepError(f"task {name!r}: {str(err).splitlines()[0]}") from None
+
+    result = parse_spec(spec, check_task)
+    for cell in result.cells():  # the fields together, on each task's defaults
+        try:
+            cell_configs(result, cell)
+        except ConfigError as err:
+            raise SweepError(f"cell {cell.name}: {err}") from None
+    return result
+
+
+def cell_configs(spec: Spec, cell: Cell) -> list[Config]:
+    """The cell's Configs, one per algorithm: the task's defaults, [config], the cell's fields."""
+    task = load_task(cell.task)
+    fields = {**spec.config, **cell.params}  # an explicit cell's fields win over [config]
+    return [task.defaults.replace(**fields, algo=a) for a in spec.algos]
+
+
+def run_cell(
+    spec: Spec, cell: Cell, out: str | Path, stop: Callable[[], bool] | None = None
+) -> dict[str, Any]:
+    """Train one cell into ``out/<cell name>`` (resuming a stopped one); return its record.
+    ``stop()`` (the local backend's signals) stops it after a chunk: ``Interrupted``.
+
+    Runs wherever it is called: in the driver (local backend) or in a Ray worker.
+    """
+    directory = Path(out) / cell.name
+    started = time.time()
+    task = load_task(cell.task)
+    resume = (directory / RECORD).is_file()  # finished algorithms are reused, not retrained
+    train_and_save(
+        task,
+        cell_configs(spec, cell),
+        spec.runs,
+        cell.seed,
+        directory,
+        force=True,
+        spec=cell.task,
+        resume=resume,
+        stop=stop,
+    )
+    return {
+        "status": "done",
+        "started": started,
+        "finished": time.time(),
+        "wall_s": time.time() - started,
+        "resumed": resume,
+    }
+
+
+def failure(err: BaseException, started: float) -> dict[str, Any]:
+    """A failed cell's record: the error's last line and traceback."""
+    return {
+        "status": "failed",
+        "error": first_line(err),
+        "traceback": "".join(traceback.format_exception(err)),
+        "started": started,
+        "finished": time.time(),
+    }
+
+
+class Index:
+    """``sweep.json``: the spec and every cell's record, rewritten atomically on each change."""
+
+    def __init__(self, out: Path, spec: Spec, spec_text: str) -> None:
+        self.path = out / INDEX
+        old = json.loads(self.path.read_text()) if self.path.is_file() else {}
+        old_cells = old.get("cells", {})
+        identity = ("task", "seed", "params")
+        self.data = {"spec": spec_text, "cells": {}}
+        for c in spec.cells():  # a cell's earlier outcome is kept; a new cell is pending
+            earlier = {k: v for k, v in old_cells.get(c.name, {}).items() if k not in identity}
+            record = {"task": c.task, "seed": c.seed, "params": c.params}
+            self.data["cells"][c.name] = record | {"status": "pending"} | earlier
+        self.write()
+
+    def done(self, name: str) -> bool:
+        """Whether the cell finished (in this sweep or an earlier run of it)."""
+        return self.data["cells"][name].get("status") == "done"
+
+    def update(self, name: str, record: dict[str, Any]) -> None:
+        """Record a cell's outcome (in place of any earlier one)."""
+        cell = self.data["cells"][name]
+        self.data["cells"][name] = {k: cell[k] for k in ("task", "seed", "params")} | record
+        self.write()
+
+    def write(self) -> None:
+        """Write sweep.json atomically."""
+        tmp = self.path.with_suffix(".json.tmp")
+        tmp.write_text(json.dumps(self.data, indent=2))
+        tmp.replace(self.path)
+
+
+def prepare(spec_path: str | Path, out: str | Path) -> tuple[Spec, Path, Index]:
+    """Validate the spec, check ``out`` is this sweep's (or new), and open its index."""
+    spec = load_spec(spec_path)
+    out = Path(out)
+    text = Path(spec_path).read_text()
+    if out.exists() and not out.is_dir():
+        raise SweepError(f"--out {out} exists and is not a directory")
+    if (out / SPEC_COPY).is_file() and (out / SPEC_COPY).read_text() != text:
+        raise SweepError(
+            f"{out} holds another sweep (its {SPEC_COPY} differs from {spec_path}); "
+            "choose another --out"
+        )
+    if out.is_dir() and any(out.iterdir()) and not (out / SPEC_COPY).is_file():
+        raise SweepError(f"{out} is not empty and holds no sweep; choose another --out")
+    out.mkdir(parents=True, exist_ok=True)
+    (out / SPEC_COPY).write_text(text)
+    return spec, out, Index(out, spec, text)
+
+
+def run_local(
+    spec: Spec, out: Path, index: Index, log: Callable[[str], None], stop: Callable[[], bool]
+) -> int:
+    """The cells one after another in this process; returns how many failed."""
+    cells = spec.cells()
+    failed = 0
+    for i, cell in enumerate(cells, 1):
+        if index.done(cell.name):
+            log(f"[{i}/{len(cells)}] {cell.name}: done before, skipped")
+            continue
+        if stop():
+            raise SweepStopped(i - 1, len(cells))
+        started = time.time()
+        log(f"[{i}/{len(cells)}] {cell.name}: running")
+        try:
+            record = run_cell(spec, cell, out, stop)
+        except Interrupted:
+            index.update(cell.name, {"status": "interrupted", "finished": time.time()})
+            raise
+        except Exception as err:  # noqa: BLE001 - a failed cell is recorded, the rest go on
+            record = failure(err, started)
+            failed += 1
+            log(f"[{i}/{len(cells)}] {cell.name}: FAILED ({record['error']})")
+        else:
+            log(f"[{i}/{len(cells)}] {cell.name}: done in {record['wall_s']:.1f}s")
+        index.update(cell.name, record)
+    return failed

@@ -1,0 +1,534 @@
+"""Training-throughput benchmark of OFFER against a NumPy implementation and raw Gymnasium.
+
+Counting: ``env_steps`` are the steps the learner used, i.e. steps taken before each training
+episode ended (padding of a fixed-length loop and evaluation episodes are not counted). Compile
+time is measured separately (ahead-of-time ``lower().compile()``) and excluded from rates.
+Every row names its ``policy`` and ``primary``; ``xla_mib`` is XLA's own memory estimate of the
+compiled training chunk (temporaries + arguments + outputs - donated aliases, summed over the
+devices the runs are split across), and ``peak_rss_mib`` the benchmark process's peak so far.
+
+Next to the linear-policy rows, an MLP (64, 64) policy on the raw observations (running
+normalisation; curvature "auto", i.e. the Fisher form) is timed at 48 and 256 runs, and with
+Adam in place of Newton at 48 runs; each MLP row runs in a fresh subprocess, so that its
+``peak_rss_mib`` is that row's alone.
+
+The helicopter row (``bench_helicopter``) trains ``helicopter-gust`` at its defaults (48 runs)
+and flies the bare simulator with the baseline controller, to show what the learner adds.
+
+The Gymnasium adapter's rows (``bench_host``) time ``rollout_batch`` of B episodes of
+CartPole-v1 (ragged: a random policy drops the pole after 10 to 100 steps) and Pendulum-v1
+(always 200 steps) stepped on the host (theta = 0; steps counted by the mask;
+the first call, which compiles, is not timed) against the same B sub-environments stepped raw
+by a ``SyncVectorEnv`` with random actions (SAME_STEP autoreset, so every vector step is B real
+``env.step`` calls). The two alternate in short rounds and the medians are reported, so a busy
+machine slows both alike.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import jax
+import numpy as np
+
+from offer.core.config import Config
+from offer.core.devices import parallel_over_runs
+from offer.core.primary import resolve_curvature
+from offer.core.task import Task
+from offer.core.train import make_train, run_keys
+from offer.experiment.provenance import machine, peak_rss_mib
+from offer.studies import reference
+from offer.tasks.loading import make
+from offer.tasks.mlp import with_mlp
+
+RUNS = (1, 8, 48, 256)
+TASK = "mountain-car-unaliased"
+HOST_ENVS = ("CartPole-v1", "Pendulum-v1")  # ragged episodes (random policy), fixed length
+HOST_BATCHES = (16, 64)
+GYMNAX_BATCH = 1024
+MLP_HIDDEN = (64, 64)
+MLP_RUNS = (48, 256)  # Newton (Fisher curvature)
+MLP_ADAM_RUNS = (48,)  # Adam: the MLP's cost without curvature
+HELICOPTER_RUNS = 48
+
+
+def policy_label(task: Task) -> str:
+    """``linear``, or ``mlp`` and the hidden widths (``mlp 64x64``)."""
+    hidden = getattr(task.policy, "hidden", None)
+    if hidden is None:
+        return "linear"
+    return "mlp " + ("x".join(map(str, hidden)) or "no hidden layer")
+
+
+def xla_memory_mib(compiled: Any, devices: int) -> dict[str, float | None]:
+    """XLA's memory estimate of a compiled function, in MiB: temporaries + arguments + outputs
+    less the outputs that reuse donated arguments, per device and over ``devices`` devices."""
+    try:
+        stats = compiled.memory_analysis()
+    except Exception:  # noqa: BLE001 - not every backend implements it
+        stats = None
+    parts = [
+        getattr(stats, name, None)
+        for name in ("temp_size_in_bytes", "argument_size_in_bytes", "output_size_in_bytes")
+    ]
+    if stats is None or any(part is None for part in parts):
+        return {"xla_mib": None, "xla_mib_per_device": None}
+    per_device = (sum(parts) - (getattr(stats, "alias_size_in_bytes", 0) or 0)) / 2**20
+    return {"xla_mib": per_device * devices, "xla_mib_per_device": per_device}
+
+
+def bench_offer(task: Task, config: Config, runs: int) -> dict[str, Any]:
+    """Time ``config.episodes`` episodes of full OFFER training for ``runs`` vmapped runs."""
+    trainer = make_train(task, config)
+    state = jax.jit(jax.vmap(trainer.init))(run_keys(0, runs))
+    evaluate, state = parallel_over_runs(trainer.evaluate, state, None)
+    chunk, _ = parallel_over_runs(trainer.chunk, state, None)
+    devices = len(state.key.sharding.device_set)
+    start = time.perf_counter()
+    chunk = chunk.lower(state).compile()
+    evaluate = evaluate.lower(state).compile()
+    compile_s = time.perf_counter() - start
+    memory = xla_memory_mib(chunk, devices)
+    state, _ = evaluate(state)
+    jax.block_until_ready(state)
+    start = time.perf_counter()
+    state, _ = evaluate(state)
+    jax.block_until_ready(state)
+    eval_s = time.perf_counter() - start
+    steps_before = int(np.sum(state.env_steps))
+    chunks = config.episodes // config.eval_every
+    start = time.perf_counter()
+    for _ in range(chunks):
+        state, _ = chunk(state)
+    jax.block_until_ready(state)
+    train_s = time.perf_counter() - start
+    used = int(np.sum(state.env_steps)) - steps_before
+    newton = config.primary == "newton"
+    return {
+        "policy": policy_label(task),
+        "primary": config.primary,
+        "curvature": resolve_curvature(config.curvature, task.policy) if newton else None,
+        "runs": runs,
+        "episodes_per_run": config.episodes,
+        "env_steps": used,
+        "env_steps_per_s": used / train_s,
+        "train_s": train_s,
+        "s_per_1000_episodes_per_run": train_s / config.episodes * 1000,
+        "compile_s": compile_s,
+        "eval_share": min(1.0, eval_s * chunks / train_s),
+        "devices": devices,
+        **memory,
+        "peak_rss_mib": peak_rss_mib(),
+        "rss_scope": "process so far",
+    }
+
+
+def mlp_task(hidden: tuple[int, ...] = MLP_HIDDEN) -> Task:
+    """The benchmark's task with an MLP policy on the raw observations (running normalisation)."""
+    return with_mlp(make(TASK), hidden=tuple(hidden))
+
+
+def bench_mlp_row(spec: dict[str, Any]) -> dict[str, Any]:
+    """One MLP row, in this process: ``spec`` has ``hidden``, ``config`` (a dict), ``runs``."""
+    config = Config(**spec["config"]).validated()
+    return bench_offer(mlp_task(tuple(spec["hidden"])), config, int(spec["runs"]))
+
+
+_CHILD = (
+    "import json, sys\n"
+    "from offer.studies.bench import bench_mlp_row\n"
+    "row = bench_mlp_row(json.loads(sys.argv[1]))\n"
+    "print('OFFER-BENCH-ROW ' + json.dumps(row))\n"
+)
+
+
+def bench_mlp_isolated(
+    config: Config, runs: int, hidden: tuple[int, ...] = MLP_HIDDEN, log=print
+) -> dict[str, Any]:
+    """``bench_mlp_row`` in a fresh Python process (same environment, ``XLA_FLAGS`` included, so
+    the same devices), so that its peak RSS is the row's alone; in this process if that fails."""
+    spec = {"hidden": list(hidden), "config": config.to_dict(), "runs": runs}
+    proc = subprocess.run(
+        [sys.executable, "-c", _CHILD, json.dumps(spec)],
+        env=dict(os.environ),
+        capture_output=True,
+        text=True,
+        check=False,
+    )
+    for line in reversed(proc.stdout.splitlines()):
+        if proc.returncode == 0 and line.startswith("OFFER-BENCH-ROW "):
+            row = json.loads(line.split(" ", 1)[1])
+            row["rss_scope"] = "own process"
+            return row
+    tail = (proc.stderr.strip().splitlines() or ["no output"])[-1]
+    log(f"  mlp row in a subprocess failed (exit {proc.returncode}: {tail}); timing it here")
+    return bench_mlp_row(spec)
+
+
+def bench_helicopter(runs: int = HELICOPTER_RUNS, episodes: int = 50) -> dict[str, Any]:
+    """``helicopter-gust``: full OFFER training of ``runs`` runs (its defaults, 600-step
+    episodes), and the bare simulator flying ``runs`` episodes with the baseline controller."""
+    from offer.envs.helicopter import baseline_controller
+
+    task = make("helicopter-gust")
+    config = task.defaults.replace(episodes=episodes, eval_every=episodes)
+    row = bench_offer(task, config, runs)
+    env = task.env
+    z = jax.numpy.zeros((runs, task.envvars.size))
+
+    def fly(key: jax.Array) -> jax.Array:
+        def episode(k: jax.Array, z: jax.Array) -> jax.Array:
+            def body(state: Any, t: jax.Array) -> tuple[Any, jax.Array]:
+                action = baseline_controller(env.observation(state))
+                state, cost, _ = env.step(jax.random.fold_in(k, t), state, action)
+                return state, cost
+
+            return jax.lax.scan(body, env.reset(k, z), jax.numpy.arange(env.max_steps))[1].sum()
+
+        return jax.vmap(episode)(jax.random.split(key, runs), z)
+
+    compiled = jax.jit(fly).lower(jax.random.PRNGKey(0)).compile()
+    times = []
+    for r in range(5):
+        start = time.perf_counter()
+        jax.block_until_ready(compiled(jax.random.PRNGKey(r)))
+        times.append(time.perf_counter() - start)
+    row["task"] = task.name
+    row["simulator_steps_per_s"] = runs * env.max_steps / float(np.median(times))
+    return row
+
+
+def bench_numpy(task: Task, config: Config, seconds: float) -> dict[str, Any]:
+    """Full OFFER training with the NumPy reference, one episode at a time, for ~``seconds``."""
+    rng = np.random.default_rng(0)
+    state = reference.init_state(task, config)
+    steps, episodes = 0, 0
+    start = time.perf_counter()
+    while time.perf_counter() - start < seconds:
+        q = 1 / (1 + np.exp(-state.psi))
+        z = (rng.random(q.shape) < q).astype(np.float32)
+        traj = reference.rollout(rng, task, state.theta, z)
+        state = reference.learn(state, task, config, [traj])
+        steps += len(traj.actions)
+        episodes += 1
+    elapsed = time.perf_counter() - start
+    return {"env_steps_per_s": steps / elapsed, "episodes": episodes, "env_steps": steps}
+
+
+def bench_gymnasium(steps: int) -> dict[str, Any]:
+    """Gymnasium's MountainCar-v0 stepped with random actions and no learning."""
+    try:
+        import gymnasium
+    except ImportError:
+        return {"env_steps_per_s": None, "note": "gymnasium not installed"}
+    env = gymnasium.make("MountainCar-v0")
+    env.reset(seed=0)
+    actions = np.random.default_rng(0).integers(3, size=steps)
+    start = time.perf_counter()
+    for a in actions:
+        _, _, terminated, truncated, _ = env.step(int(a))
+        if terminated or truncated:
+            env.reset()
+    elapsed = time.perf_counter() - start
+    return {"env_steps_per_s": steps / elapsed, "env_steps": steps}
+
+
+def _host_task(env_id: str) -> Task:
+    """``env_id`` through the Gymnasium adapter, with a gust flag that changes its physics."""
+    from offer.adapters import gymnasium as gymnasium_task
+    from offer.envvars import Bernoulli, Product
+
+    def apply(env: Any, z: dict[str, Any]) -> None:
+        if env_id == "CartPole-v1":
+            env.unwrapped.force_mag = 10.0 + 20.0 * z["gust"]
+        else:
+            env.unwrapped.m = 1.0 + z["gust"]
+
+    return gymnasium_task(env_id, Product(gust=Bernoulli(0.5)), apply)
+
+
+def bench_host(
+    batches: tuple[int, ...] = HOST_BATCHES, seconds: float = 4.0, rounds: int = 8
+) -> list[dict[str, Any]] | dict[str, Any]:
+    """The Gymnasium adapter's env steps/s against raw ``SyncVectorEnv`` stepping, per env, B."""
+    try:
+        import gymnasium
+        from gymnasium.vector import AutoresetMode, SyncVectorEnv
+    except ImportError:
+        return {"note": "gymnasium not installed"}
+    rows = []
+    for env_id, batch in itertools.product(HOST_ENVS, batches):
+        task = _host_task(env_id)
+        theta = jax.numpy.zeros((batch, task.policy.dim, task.policy.n_actions))
+        z = jax.numpy.asarray(np.arange(batch)[:, None] % 2, jax.numpy.float32)
+        owner = jax.numpy.arange(batch)
+        key = jax.random.PRNGKey(0)
+        start = time.perf_counter()
+        jax.block_until_ready(task.env.rollout_batch(jax.random.split(key, batch), task, theta, z))
+        first_s = time.perf_counter() - start
+        vec = SyncVectorEnv(
+            [lambda env_id=env_id: gymnasium.make(env_id)] * batch,
+            autoreset_mode=AutoresetMode.SAME_STEP,
+        )
+        vec.reset(seed=0)
+        vec.action_space.seed(0)
+        actions = [vec.action_space.sample() for _ in range(256)]
+        adapter, raw, rollouts, total = [], [], 0, 0.0
+        # keys as the learner would have them, drawn ahead so that drawing them is not timed
+        all_keys = np.asarray(jax.random.split(key, 1024 * batch)).reshape(1024, batch, -1)
+        for _ in range(rounds):
+            steps, start = 0.0, time.perf_counter()
+            while time.perf_counter() - start < seconds / rounds / 2:
+                keys = all_keys[(rollouts + 1) % len(all_keys)]
+                traj = task.env.rollout_batch(keys, task, theta, z, owner)
+                steps += float(np.asarray(traj.mask).sum())
+                rollouts += 1
+            adapter.append(steps / (time.perf_counter() - start))
+            total += steps
+            n, start = 0, time.perf_counter()
+            while time.perf_counter() - start < seconds / rounds / 2:
+                vec.step(actions[n % len(actions)])
+                n += 1
+            raw.append(n * batch / (time.perf_counter() - start))
+        vec.close()
+        task.env.close()
+        a, b = float(np.median(adapter)), float(np.median(raw))
+        rows.append(
+            {
+                "env": env_id,
+                "batch": batch,
+                "adapter_steps_per_s": a,
+                "raw_steps_per_s": b,
+                "overhead": b / a,
+                "rollouts": rollouts,
+                "mean_episode_steps": total / (rollouts * batch),
+                "first_call_s": first_s,
+            }
+        )
+    return rows
+
+
+def bench_gymnax(batch: int = GYMNAX_BATCH, repeats: int = 5) -> dict[str, Any]:
+    """The gymnax adapter's rollout of ``batch`` CartPole-v1 episodes (theta = 0) against raw
+    gymnax: ``step`` (with its auto-reset) vmapped over ``batch`` envs in a jitted scan of
+    ``max_steps`` steps with random actions. Both count real env steps; compile excluded."""
+    try:
+        import gymnax
+    except ImportError:
+        return {"note": "gymnax not installed"}
+    from offer.adapters import gymnax as gymnax_task
+    from offer.core.rollout import rollout_batch
+    from offer.envvars import Bernoulli, Product
+
+    task = gymnax_task(
+        "CartPole-v1",
+        Product(gust=Bernoulli(0.5)),
+        apply=lambda params, z: params.replace(force_mag=10.0 + 20.0 * z["gust"]),
+    )
+    theta = jax.numpy.zeros((batch, task.policy.dim, task.policy.n_actions))
+    z = jax.numpy.asarray(np.arange(batch)[:, None] % 2, jax.numpy.float32)
+    adapter = jax.jit(lambda k: jax.numpy.sum(rollout_batch(k, task, theta, z).mask))
+    env, params = gymnax.make("CartPole-v1")
+    horizon = task.env.max_steps
+
+    def raw(key: jax.Array) -> jax.Array:
+        keys = jax.random.split(key, batch)
+        _, state = jax.vmap(env.reset, (0, None))(keys, params)
+
+        def body(state, k):
+            k_act, k_step = jax.random.split(k)
+            action = jax.random.randint(k_act, (batch,), 0, 2)
+            step_keys = jax.random.split(k_step, batch)
+            _, state, reward, _, _, _ = jax.vmap(env.step, (0, 0, 0, None))(
+                step_keys, state, action, params
+            )
+            return state, jax.numpy.sum(reward)
+
+        _, rewards = jax.lax.scan(body, state, jax.random.split(key, horizon))
+        return jax.numpy.sum(rewards)  # returned so that no step can be optimised away
+
+    out: dict[str, Any] = {"env": "CartPole-v1", "batch": batch}
+    cases = (
+        ("adapter", adapter, lambda r: jax.random.split(jax.random.PRNGKey(r), batch)),
+        ("raw", jax.jit(raw), jax.random.PRNGKey),
+    )
+    for name, fn, make_arg in cases:
+        compiled = fn.lower(make_arg(1)).compile()
+        times, steps = [], []
+        for r in range(repeats):
+            arg = make_arg(2 + r)
+            start = time.perf_counter()
+            value = jax.block_until_ready(compiled(arg))
+            times.append(time.perf_counter() - start)
+            steps.append(int(value) if name == "adapter" else batch * horizon)
+        out[f"{name}_steps_per_s"] = float(np.median(np.array(steps) / np.array(times)))
+    return out
+
+
+def run_benchmark(
+    runs: tuple[int, ...] = RUNS,
+    episodes: int = 250,
+    numpy_seconds: float = 20.0,
+    gym_steps: int = 200_000,
+    log=print,
+    host_batches: tuple[int, ...] = HOST_BATCHES,
+    host_seconds: float = 4.0,
+    mlp_runs: tuple[int, ...] = MLP_RUNS,
+    mlp_adam_runs: tuple[int, ...] = MLP_ADAM_RUNS,
+    helicopter_runs: int = HELICOPTER_RUNS,
+) -> dict[str, Any]:
+    """The whole benchmark: OFFER (linear policy) at each runs value, the MLP policy (Newton at
+    ``mlp_runs``, Adam at ``mlp_adam_runs``, each row in a fresh process), both peers, then the
+    Gymnasium adapter against raw Gymnasium (``bench_host``; no rows if ``host_batches`` is
+    empty) and the helicopter (``bench_helicopter``; none if ``helicopter_runs`` is 0)."""
+    task = make(TASK)
+    config = Config(episodes=episodes, eval_every=min(episodes, Config().eval_every)).validated()
+    rows = []
+    for r in runs:
+        rows.append(bench_offer(task, config, r))
+        log(f"  runs {r:>4}: {rows[-1]['env_steps_per_s']:.3g} steps/s")
+    mlp_rows = []
+    for primary, mlp_r in [("newton", r) for r in mlp_runs] + [("adam", r) for r in mlp_adam_runs]:
+        mlp_rows.append(bench_mlp_isolated(config.replace(primary=primary), mlp_r, log=log))
+        row = mlp_rows[-1]
+        log(f"  {row['policy']} {primary} runs {mlp_r:>4}: {row['env_steps_per_s']:.3g} steps/s")
+    helicopter = bench_helicopter() if helicopter_runs else {}
+    if helicopter:
+        log(
+            f"  helicopter-gust runs {helicopter['runs']}: {helicopter['env_steps_per_s']:.3g} "
+            f"steps/s (bare simulator {helicopter['simulator_steps_per_s']:.3g})"
+        )
+    numpy_peer = bench_numpy(task, config, numpy_seconds)
+    gym_peer = bench_gymnasium(gym_steps)
+    host = bench_host(host_batches, host_seconds) if host_batches else []
+    gymnax_row = bench_gymnax() if host_batches else {}
+    if "adapter_steps_per_s" in gymnax_row:
+        log(
+            f"  gymnax adapter: {gymnax_row['adapter_steps_per_s']:.3g} steps/s "
+            f"(raw gymnax {gymnax_row['raw_steps_per_s']:.3g})"
+        )
+    for row in host if isinstance(host, list) else []:
+        log(
+            f"  gymnasium adapter B={row['batch']}: {row['adapter_steps_per_s']:.3g} steps/s "
+            f"(raw {row['raw_steps_per_s']:.3g})"
+        )
+    ref = next((row for row in rows if row["runs"] == 48), rows[-1])
+    ratios = {"vs_numpy": ref["env_steps_per_s"] / numpy_peer["env_steps_per_s"]}
+    if gym_peer["env_steps_per_s"]:
+        ratios["vs_gymnasium"] = ref["env_steps_per_s"] / gym_peer["env_steps_per_s"]
+    return {
+        "task": TASK,
+        "algo": "offer",
+        "machine": machine(),
+        "offer": rows + mlp_rows,
+        "numpy": numpy_peer,
+        "gymnasium": gym_peer,
+        "ratios_at_runs": ref["runs"],
+        "ratios": ratios,
+        "eval_share": ref["eval_share"],
+        "eval_every": config.eval_every,
+        "gymnasium_adapter": host,
+        "gymnax_adapter": gymnax_row,
+        "helicopter": helicopter,
+    }
+
+
+def format_table(result: dict[str, Any]) -> str:
+    """The benchmark as a Markdown table."""
+    m = result["machine"]
+    lines = [
+        f"OFFER training on {result['task']} ({m['cpu']}, {m['cores']} cores, "
+        f"JAX {m['jax']} {m['backend']})",
+        "",
+        "| policy | primary | runs | used env steps/s | s per 1,000 episodes per run | "
+        "compile s | eval share | XLA MiB | peak RSS MiB |",
+        "|---|---|---:|---:|---:|---:|---:|---:|---:|",
+    ]
+    cumulative = False
+    for row in result["offer"]:
+        primary = row.get("primary", "newton")
+        if row.get("curvature"):
+            primary += f" ({row['curvature']})"
+        xla = row.get("xla_mib")
+        own = row.get("rss_scope") == "own process"
+        cumulative |= not own
+        lines.append(
+            f"| {row.get('policy', 'linear')} | {primary} | {row['runs']} | "
+            f"{row['env_steps_per_s']:,.0f} | "
+            f"{row['s_per_1000_episodes_per_run']:.2f} | {row['compile_s']:.1f} | "
+            f"{row['eval_share']:.1%} | {'n/a' if xla is None else f'{xla:,.1f}'} | "
+            f"{row['peak_rss_mib']:,.0f}{'' if own else '*'} |"
+        )
+    lines += [
+        "",
+        "XLA MiB: XLA's estimate for the compiled training chunk (temporaries + arguments + "
+        "outputs - donated), over all devices. MLP rows: raw observations, running "
+        "normalisation, each row timed in a fresh process whose peak RSS is the row's alone.",
+    ]
+    if cumulative:
+        lines.append("* peak RSS of the benchmark process so far (earlier rows included).")
+    gym = result["gymnasium"]["env_steps_per_s"]
+    lines += [
+        "",
+        f"NumPy reference (one episode at a time): "
+        f"{result['numpy']['env_steps_per_s']:,.0f} steps/s",
+        "Gymnasium MountainCar-v0, random actions, no learning: "
+        + (f"{gym:,.0f} steps/s" if gym else result["gymnasium"]["note"]),
+        f"ratios at {result['ratios_at_runs']} runs: "
+        + ", ".join(f"{k} {v:,.1f}x" for k, v in result["ratios"].items()),
+        f"evaluation share of training time (every {result['eval_every']} episodes): "
+        f"{result['eval_share']:.1%}",
+    ]
+    host = result.get("gymnasium_adapter", [])
+    if isinstance(host, dict):
+        lines += ["", f"Gymnasium adapter: {host['note']}"]
+    elif host:
+        lines += [
+            "",
+            "Gymnasium adapter (theta = 0, compile excluded) against raw SyncVectorEnv "
+            "stepping with random actions",
+            "",
+            "| env | B episodes | adapter env steps/s | raw env steps/s | raw / adapter | "
+            "mean episode steps |",
+            "|---|---:|---:|---:|---:|---:|",
+        ]
+        for row in host:
+            lines.append(
+                f"| {row['env']} | {row['batch']} | {row['adapter_steps_per_s']:,.0f} | "
+                f"{row['raw_steps_per_s']:,.0f} | {row['overhead']:.2f}x | "
+                f"{row['mean_episode_steps']:.1f} |"
+            )
+    heli = result.get("helicopter", {})
+    if heli:
+        lines += [
+            "",
+            f"{heli['task']} (linear Gaussian, {heli['episodes_per_run']} episodes of 600 steps "
+            f"per run, {heli['runs']} runs): {heli['env_steps_per_s']:,.0f} used env steps/s "
+            f"in training ({heli['s_per_1000_episodes_per_run']:.1f} s per 1,000 episodes per "
+            f"run); the bare simulator with the baseline controller, {heli['runs']} episodes "
+            f"vmapped: {heli['simulator_steps_per_s']:,.0f} steps/s",
+        ]
+    gx = result.get("gymnax_adapter", {})
+    if "note" in gx:
+        lines += ["", f"gymnax adapter: {gx['note']}"]
+    elif gx:
+        lines += [
+            "",
+            f"gymnax adapter on {gx['env']}, {gx['batch']} episodes (theta = 0): "
+            f"{gx['adapter_steps_per_s']:,.0f} env steps/s against raw gymnax (vmapped step, "
+            f"random actions, auto-reset) {gx['raw_steps_per_s']:,.0f} "
+            f"({gx['raw_steps_per_s'] / gx['adapter_steps_per_s']:.2f}x)",
+        ]
+    return "\n".join(lines)
+
+
+def write_json(result: dict[str, Any], path: str | Path) -> None:
+    """Write the benchmark result as JSON."""
+    Path(path).write_text(json.dumps(result, indent=2))

@@ -1,0 +1,144 @@
+"""The scripts under docs/ that the docs tell users to run, each at a tiny budget: the task
+ablations (loaded as ``offer run FILE.py:FUNCTION`` does), the arm's sweep spec and its table,
+and the mountain car's f* window script."""
+
+import contextlib
+import io
+import json
+import math
+import re
+import runpy
+import sys
+import tomllib
+from dataclasses import replace
+from pathlib import Path
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import offer
+import offer.cli
+from offer.experiment.results import curves_of_results
+from offer.experiment.sweep.local import load_spec
+
+REPO = Path(__file__).resolve().parents[1]
+DOCS = REPO / "docs"
+ARM = "docs/robot-arm/ablations.py"
+TINY = dict(episodes=2, eval_every=2, eval_episodes=1)
+
+
+def finite(curves) -> bool:
+    """Whether a run's curves (penalties and proposal) are all finite."""
+    return all(np.isfinite(x).all() for x in (curves.penalty, curves.penalty_strata, curves.q))
+
+
+def test_helicopter_uncontrolled_wind_trains():
+    """The wind is drawn from p (no proposal parameters), the gust's proposal is still learned."""
+    gust = offer.make("helicopter-gust")
+    task = offer.load_task(f"{DOCS}/helicopter/ablation.py:uncontrolled_wind")
+    assert task.name == "helicopter-gust-uncontrolled-wind"
+    wind = task.envvars.members["wind"]
+    assert type(wind).__name__ == "Uncontrolled" and wind.variable == gust.envvars.members["wind"]
+    assert task.envvars.members["gust"] == gust.envvars.members["gust"]
+    assert task.envvars.psi_size == gust.envvars.members["gust"].psi_size < gust.envvars.psi_size
+    curves = offer.train(task, task.defaults.replace(**TINY), runs=1)
+    assert curves.penalty.shape == (1, 2) and finite(curves)
+
+
+def test_robot_arm_ablation_tasks():
+    """separate_features unshares the tile coding; graded_penalty charges a near miss (only)."""
+    arm = offer.make("robot-arm")
+    separate = offer.load_task(f"{REPO}/{ARM}:separate_features")
+    assert separate.name == "robot-arm-separate" and separate.env == arm.env
+    assert arm.features.shared is True and separate.features.shared is False
+    assert separate.features == replace(arm.features, shared=False)
+    curves = offer.train(separate, separate.defaults.replace(**TINY), runs=1)
+    assert curves.penalty.shape == (1, 2) and finite(curves)
+    graded = offer.load_task(f"{REPO}/{ARM}:graded_penalty")  # trained in arm_sweep
+    assert graded.name == "robot-arm-graded" and graded.features == arm.features
+    # arm straight at -0.7 rad: its tip at x = 1.5 cos 0.7 = 1.15, 0.05 short of the near wall
+    state = arm.env.reset(None, jnp.ones(1))._replace(q=jnp.array([-0.7, 0.0, 0.0]))
+    still = jnp.zeros(3)
+    faithful, ablated = (float(t.env.step(None, state, still)[1]) for t in (arm, graded))
+    assert 0 < ablated - faithful <= 20.0  # NEAR_MISS, linear in the 0.05 gap of a 0.3 margin
+    far = state._replace(z=jnp.zeros(1))
+    assert float(graded.env.step(None, far, still)[1]) == float(arm.env.step(None, far, still)[1])
+
+
+def test_arm_ablations_spec(monkeypatch):
+    """ablations.toml, from the repository root as the README runs it: 3 tasks x 3 points."""
+    monkeypatch.chdir(REPO)
+    spec = load_spec("docs/robot-arm/ablations.toml")
+    assert spec.tasks == (
+        "robot-arm",
+        f"{ARM}:separate_features",
+        f"{ARM}:graded_penalty",
+    )
+    assert spec.runs == 48 and spec.points == ({}, {"q_min": 0.2}, {"critic": "ac"})
+    assert len(spec.cells()) == 9  # "9 cells" in docs/robot-arm/README.md
+
+
+@pytest.fixture(scope="module")
+def arm_sweep(tmp_path_factory) -> Path:
+    """ablations.toml at a tiny budget, swept from the repository root: its faithful and graded
+    tasks (the table re-evaluates graded cells; ``--gradients`` reads a robot-arm one), the
+    default point, OFFER only. The sweep's directory."""
+    tmp = tmp_path_factory.mktemp("arm-ablations")
+    tasks = tomllib.loads((DOCS / "robot-arm/ablations.toml").read_text())["tasks"]
+    tasks = [t for t in tasks if not t.endswith(":separate_features")]  # trained above
+    spec = tmp / "tiny.toml"
+    spec.write_text(
+        f"tasks = {json.dumps(tasks)}\nalgos = ['offer']\nruns = 2\n"
+        "[config]\nepisodes = 4\neval_every = 2\neval_episodes = 1\n"
+    )
+    with pytest.MonkeyPatch.context() as patch:
+        patch.chdir(REPO)
+        assert offer.cli.main(["sweep", str(spec), "--out", str(tmp / "sweep")]) == 0
+    return tmp / "sweep"
+
+
+def run_script(path: Path, *args: str) -> str:
+    """``python path *args``, in this process; what it prints."""
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(sys, "argv", [str(path), *args])
+        with contextlib.redirect_stdout(io.StringIO()) as out:
+            runpy.run_path(str(path), run_name="__main__")
+    return out.getvalue()
+
+
+def test_arm_ablations_table(arm_sweep):
+    """``python docs/robot-arm/ablations.py SWEEP`` prints one row per cell, finite numbers."""
+    cells = json.loads((arm_sweep / "sweep.json").read_text())["cells"]
+    assert len(cells) == 2 and all(c["status"] == "done" for c in cells.values())
+    for name in cells:
+        assert finite(curves_of_results(arm_sweep / name)["offer"])
+    rows = run_script(REPO / ARM, str(arm_sweep)).splitlines()
+    assert rows[0].startswith("| cell | algo | combined |") and rows[1].startswith("|---|")
+    faithful, graded = [row.split(" | ") for row in rows[2:] if row]
+    assert faithful[:2] == ["| robot-arm", "offer"] and faithful[-1] == " |"  # not re-evaluated
+    assert "graded_penalty" in graded[0] and graded[1] == "offer"
+    assert re.fullmatch(r"[\d,.]+ \([0-2] safe\) \|", graded[-1])  # on the faithful penalty
+    assert all("nan" not in cell for row in (faithful, graded) for cell in row)
+
+
+def test_arm_gradient_norms(arm_sweep):
+    """``python docs/robot-arm/ablations.py --gradients DIR`` on a robot-arm results directory:
+    one row a run, finite squared norms and fractions of saturated steps."""
+    (cell,) = [c for c in arm_sweep.iterdir() if c.name.startswith("robot-arm--")]
+    rows = json.loads(run_script(REPO / ARM, "--gradients", str(cell)))
+    assert [r["run"] for r in rows] == [0, 1]
+    for row in rows:
+        assert all(math.isfinite(row[k]) and row[k] >= 0 for k in ("g2_far", "g2_near"))
+        assert all(0 <= row[k] <= 1 for k in ("saturated_far", "saturated_near"))
+
+
+def test_fstar_window():
+    """``python docs/mountain-car/fstar_window.py 2 4``: both intervals' lines, finite q."""
+    lines = run_script(DOCS / "mountain-car/fstar_window.py", "2", "4").splitlines()
+    assert len(lines) == 6
+    for head, every in zip(lines[::3], (250, 2500), strict=True):
+        found = re.match(rf"intervals of {every}: q (\S+) ± (\S+), f\* ", head)
+        assert found and 0 < float(found[1]) < 1 and math.isfinite(float(found[2]))
+    assert all(line.startswith("  f* over training: [") for line in lines[1::3])
+    assert all(line.startswith("  q over training:  [") for line in lines[2::3])
