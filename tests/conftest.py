@@ -1,8 +1,21 @@
 """Shared fixtures; two XLA CPU devices so that splitting runs over devices is exercised."""
 
 import os
+import tempfile
 
 os.environ.setdefault("XLA_FLAGS", "--xla_force_host_platform_device_count=2")
+# one compilation per distinct program for the whole session (and the commands it starts):
+# tests build the same trainers many times over, each a new closure that jit alone would compile
+# again; the cache is this session's own, so nothing carries over between sessions
+RUN = os.environ.get("PYTEST_XDIST_TESTRUNUID")  # one cache for the workers of one run
+CACHE = (
+    os.path.join(tempfile.gettempdir(), f"offer-tests-xla-{RUN}")
+    if RUN
+    else tempfile.mkdtemp(prefix="offer-tests-xla-")
+)
+os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", CACHE)
+os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")
+os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES", "0")
 
 import jax  # noqa: E402
 import pytest  # noqa: E402

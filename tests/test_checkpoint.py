@@ -9,6 +9,8 @@ import offer
 from offer.cli import main
 from offer.experiment.checkpoint import restore_params
 
+pytestmark = pytest.mark.slow  # long-running: CI runs it with -m slow
+
 ARGS = ["--runs", "3", "--episodes", "30", "--eval-every", "20", "--eval-episodes", "2"]
 
 
@@ -19,6 +21,7 @@ def arm_results(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 def test_saved_parameters_are_the_trained_ones(arm_results):
     task = offer.make("robot-arm")
     config = task.defaults.replace(algo="offer", episodes=30, eval_every=20, eval_episodes=2)

@@ -17,6 +17,8 @@ from hypothesis import strategies as st  # noqa: E402
 
 from offer.cli import main  # noqa: E402
 
+pytestmark = pytest.mark.slow  # long-running: CI runs it with -m slow
+
 ROOT = Path(__file__).parent.parent
 SMALL = ["--runs", "1", "--episodes", "4", "--eval-every", "2", "--eval-episodes", "1"]
 

@@ -33,6 +33,7 @@ def finite(curves) -> bool:
     return all(np.isfinite(x).all() for x in (curves.penalty, curves.penalty_strata, curves.q))
 
 
+@pytest.mark.slow
 def test_helicopter_uncontrolled_wind_trains():
     """The wind is drawn from p (no proposal parameters), the gust's proposal is still learned."""
     gust = offer.make("helicopter-gust")
@@ -46,6 +47,7 @@ def test_helicopter_uncontrolled_wind_trains():
     assert curves.penalty.shape == (1, 2) and finite(curves)
 
 
+@pytest.mark.slow
 def test_robot_arm_ablation_tasks():
     """separate_features unshares the tile coding; graded_penalty charges a near miss (only)."""
     arm = offer.make("robot-arm")
@@ -107,6 +109,7 @@ def run_script(path: Path, *args: str) -> str:
     return out.getvalue()
 
 
+@pytest.mark.slow
 def test_arm_ablations_table(arm_sweep):
     """``python docs/robot-arm/ablations.py SWEEP`` prints one row per cell, finite numbers."""
     cells = json.loads((arm_sweep / "sweep.json").read_text())["cells"]
@@ -122,6 +125,7 @@ def test_arm_ablations_table(arm_sweep):
     assert all("nan" not in cell for row in (faithful, graded) for cell in row)
 
 
+@pytest.mark.slow
 def test_arm_gradient_norms(arm_sweep):
     """``python docs/robot-arm/ablations.py --gradients DIR`` on a robot-arm results directory:
     one row a run, finite squared norms and fractions of saturated steps."""
@@ -133,6 +137,7 @@ def test_arm_gradient_norms(arm_sweep):
         assert all(0 <= row[k] <= 1 for k in ("saturated_far", "saturated_near"))
 
 
+@pytest.mark.slow
 def test_fstar_window():
     """``python docs/mountain-car/fstar_window.py 2 4``: both intervals' lines, finite q."""
     lines = run_script(DOCS / "mountain-car/fstar_window.py", "2", "4").splitlines()

@@ -8,6 +8,8 @@ import pytest
 import offer
 from offer.cli import main
 
+pytestmark = pytest.mark.slow  # long-running: CI runs it with -m slow
+
 
 @pytest.fixture(scope="module")
 def arm(tmp_path_factory):
@@ -44,6 +46,7 @@ def test_another_p_recombines_the_same_strata(arm):
     assert table["p"] == {"near": 0.3}
 
 
+@pytest.mark.slow
 def test_more_episodes_and_refusals(arm, capsys):
     assert main(["evaluate", str(arm), "--episodes", "6"]) == 0
     table = json.loads((arm / "evaluations" / "original-6.json").read_text())

@@ -10,6 +10,8 @@ pytest.importorskip("gymnax")
 import offer  # noqa: E402
 from offer.cli import main  # noqa: E402
 
+pytestmark = pytest.mark.slow  # long-running: CI runs it with -m slow
+
 EXAMPLE = Path(__file__).parent.parent / "examples" / "cartpole_gust.py"
 
 

@@ -79,6 +79,7 @@ def test_the_gust_is_a_one_minus_cosine_pulse():
     np.testing.assert_allclose(wind[:, :2].sum(0) * 0.001, [6.0, -8.0], rtol=1e-3)
 
 
+@pytest.mark.slow
 def test_the_gust_is_drawn_per_episode_and_absent_without_its_flag(gust_task):
     env, g = gust_task.env, gust_task.env.gust
     keys = jax.random.split(jax.random.PRNGKey(0), 4000)
@@ -148,6 +149,7 @@ def test_the_baseline_controller_hovers_a_full_noisy_episode_without_wind():
     assert np.all((totals > 700) & (totals < 1400)), totals
 
 
+@pytest.mark.slow
 def test_the_gust_is_a_significant_rare_event(gust_task):
     """Before any learning: the baseline controller never crashes in calm episodes, crashes in
     a large fraction of gust episodes, and p x (cost in gusts) exceeds (1 - p) x (cost in calm),
@@ -253,6 +255,7 @@ def test_euler_angles_of_single_axis_rotations():
             np.testing.assert_allclose(euler_degrees(quat_from_rotation(phi)), want, atol=1e-4)
 
 
+@pytest.mark.slow
 def test_crashes_are_counted_per_stratum(gust_task):
     """``ended_early``: with theta = 0 (all controls 0, so no collective) the helicopter falls
     (w passes 5 m/s on step 6, the reference's figure) and crashes in every episode; the

@@ -62,7 +62,9 @@ def _float64(tree):
     )
 
 
-@pytest.mark.parametrize("name", list(POLICIES))
+@pytest.mark.parametrize(
+    "name", [pytest.param(n, marks=pytest.mark.slow) if n == "discrete" else n for n in POLICIES]
+)
 def test_per_layer_fisher_equals_per_step_autodiff(name):
     policy = POLICIES[name]
     with jax.enable_x64(True):
@@ -91,6 +93,7 @@ def test_per_layer_fisher_equals_per_step_autodiff(name):
             np.testing.assert_allclose(a, b, rtol=1e-10, atol=1e-12)
 
 
+@pytest.mark.slow
 def test_running_statistics_are_not_learned():
     policy = POLICIES["discrete"]
     params = _random_params(policy, jax.random.PRNGKey(0))
@@ -129,6 +132,7 @@ def _diag_hessian(fn, params):
     return jnp.diag(jax.hessian(lambda f: fn(unravel(f)))(flat))
 
 
+@pytest.mark.slow
 def test_information_identity_mlp_softmax_by_enumeration():
     policy = MLP(3, Discrete(4), hidden=(5,), normalize=False)
     with jax.enable_x64(True):
@@ -204,6 +208,7 @@ def _as_network(task):
     return dataclasses.replace(task, policy=net)
 
 
+@pytest.mark.slow
 def test_network_on_one_hot_tiles_has_the_linear_gradients(unaliased):
     net_task = _as_network(unaliased)
     rng = np.random.default_rng(1)
@@ -230,6 +235,7 @@ def test_network_on_one_hot_tiles_has_the_linear_gradients(unaliased):
     ],
     ids=["newton-fisher", "adam"],
 )
+@pytest.mark.slow
 def test_network_on_one_hot_tiles_trains_like_the_linear_path(unaliased, episodes, changes):
     config = unaliased.defaults.replace(episodes=episodes, eval_every=5, eval_episodes=4, **changes)
     linear = offer.train(unaliased, config, runs=2, seed=3)
@@ -348,6 +354,7 @@ def _owner_check(task):
         np.testing.assert_allclose(trajs.dist[b, t], expected, rtol=1e-5, atol=1e-6)
 
 
+@pytest.mark.slow
 def test_each_episode_follows_its_own_network_jax_rollout(unaliased):
     _owner_check(offer.with_mlp(unaliased, hidden=(6,)))
 
@@ -361,6 +368,7 @@ def test_each_episode_follows_its_own_network_gymnasium_and_features_default_to_
     _owner_check(task)
 
 
+@pytest.mark.slow
 def test_newton_with_fisher_curvature_ascends_for_a_network(unaliased):
     """H >= 0 everywhere (and not all 0), so the diagonal Newton step has d_theta . g > 0."""
     from offer.core.critics import critic_reinforce

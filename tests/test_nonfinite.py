@@ -20,6 +20,7 @@ def test_an_absurd_step_size_stops_with_one_line(tmp_path, capsys):
     assert "offer: run 0 has a non-finite theta (policy parameters) by episode 20" in err
 
 
+@pytest.mark.slow
 def test_the_message_names_the_run_quantity_and_the_kept_checkpoint(tmp_path):
     task = offer.make("robot-arm")
     config = task.defaults.replace(episodes=20, eval_every=10, eval_episodes=2)

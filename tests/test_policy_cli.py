@@ -67,6 +67,7 @@ def test_an_interrupted_network_run_resumes_to_the_same_numbers(mlp_run, tmp_pat
         np.testing.assert_array_equal(x, y)
 
 
+@pytest.mark.slow
 def test_a_gaussian_network_keeps_the_tasks_exploration(tmp_path):
     out = tmp_path / "arm"
     argv = ["run", "robot-arm", "--policy", "mlp", "--set", "learn_std=true", "--set", "hidden=4"]

@@ -7,6 +7,8 @@ import pytest
 import offer
 from offer.cli import main
 
+pytestmark = pytest.mark.slow  # long-running: CI runs it with -m slow
+
 ARGS = ["--runs", "2", "--episodes", "30", "--eval-every", "20", "--eval-episodes", "2"]
 
 
@@ -37,6 +39,7 @@ def test_flags_override_the_record(first, tmp_path):
     assert results["config"]["configs"][0]["alpha"] == 0.1  # the rest comes from the record
 
 
+@pytest.mark.slow
 def test_a_toml_record(tmp_path):
     toml = tmp_path / "run.toml"
     toml.write_text(

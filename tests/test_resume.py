@@ -154,6 +154,7 @@ def test_resume_needs_a_record(tmp_path):
     assert done.returncode == 2 and "nothing to resume" in done.stderr
 
 
+@pytest.mark.slow
 def test_resume_refuses_flags_that_change_the_run(uninterrupted):
     for flag in (["--runs", "2"], ["--episodes", "10"], ["--algo", "pg"], ["--p", "near=0.1"]):
         done = subprocess.run(
@@ -164,6 +165,7 @@ def test_resume_refuses_flags_that_change_the_run(uninterrupted):
         assert done.returncode == 2 and "only --checkpoint-every" in done.stderr, flag
 
 
+@pytest.mark.slow
 def test_a_forced_new_run_leaves_nothing_of_the_old_one(uninterrupted, tmp_path):
     out = tmp_path / "copy"
     shutil.copytree(uninterrupted, out)

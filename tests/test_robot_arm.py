@@ -79,6 +79,7 @@ def test_steps_move_each_joint_by_at_most_thirty_percent_and_detect_swept_hits()
     np.testing.assert_array_equal(again.q, new.q)
 
 
+@pytest.mark.slow
 def test_rare_event_dominates_for_a_policy_trained_on_far_walls_only():
     """docs/design.md s.8.3: p(near) x far-trained policy's near-wall penalty must dominate."""
     task = offer.make("robot-arm")

@@ -75,6 +75,7 @@ def test_sample_action_is_categorical(key):
     assert np.all(np.abs(freq - np.asarray(pi)) < 4 * se)
 
 
+@pytest.mark.slow
 def test_training_curves_equal_those_of_the_plain_rollout(monkeypatch):
     """No optimisation changes the algorithm: same seed, same curves."""
     task = offer.make("mountain-car-unaliased")
@@ -87,6 +88,7 @@ def test_training_curves_equal_those_of_the_plain_rollout(monkeypatch):
         np.testing.assert_allclose(getattr(fast, field), getattr(slow, field), rtol=1e-5)
 
 
+@pytest.mark.slow
 def test_splitting_runs_over_devices_changes_nothing():
     if len(jax.local_devices()) < 2:
         pytest.skip("needs two devices (conftest sets XLA_FLAGS for the CPU)")

@@ -33,7 +33,8 @@ def _returns_to_go(task, theta, key, z):
     return critic_reinforce(traj, jnp.zeros(traj.mask.shape), 1.0)[1]
 
 
-@pytest.mark.parametrize("policy", ["linear", pytest.param("mlp", marks=pytest.mark.slow)])
+@pytest.mark.slow
+@pytest.mark.parametrize("policy", ["linear", "mlp"])
 def test_weighted_gradient_is_unbiased(aliased, policy):
     task = dataclasses.replace(aliased, env=MountainCar(MountainCarParams(max_steps=60)))
     task = task.with_p(rare=0.05)
