@@ -7,6 +7,7 @@ run stopped after OFFER's second chunk (its checkpoints, no parameters). Both we
 old code (``train_and_save``; the stop through its ``stop`` callback).
 """
 
+import csv
 import json
 import shutil
 from pathlib import Path
@@ -17,6 +18,7 @@ import pytest
 
 import offer
 from offer.cli import main
+from offer.experiment.results import WEIGHT_COLUMNS
 
 DATA = Path(__file__).parent / "data" / "v0.1-results"
 SAME_RUN = ["--runs", "2", "--seed", "0", "--episodes", "30", "--eval-every", "10"]
@@ -64,6 +66,21 @@ def test_an_old_stopped_run_resumes_to_the_old_and_the_new_full_run(old, tmp_pat
         )
         == 0
     )
-    resumed = (old / "stopped" / "curves.csv").read_bytes()
-    assert resumed == (old / "finished" / "curves.csv").read_bytes()  # the old code's full run
-    assert resumed == (tmp_path / "fresh" / "curves.csv").read_bytes()  # the new code's
+    resumed, fresh = rows(old / "stopped"), rows(tmp_path / "fresh")
+    before = rows(old / "finished")  # the old code's full run: the columns it wrote
+    assert [{k: r[k] for k in before[0]} for r in resumed] == before
+    assert [{k: r[k] for k in before[0]} for r in fresh] == before
+    # the weight diagnostics the old code did not record are NaN where its checkpoint held the
+    # points, and from the resumption on the uninterrupted run's
+    for r, f in zip(resumed, fresh, strict=True):
+        assert all(r[k] in ("nan", f[k]) for k in WEIGHT_COLUMNS)
+    assert any(
+        r["ess_fraction"] == "nan" and f["ess_fraction"] != "nan"
+        for r, f in zip(resumed, fresh, strict=True)
+    )
+    assert resumed[-1]["ess_fraction"] == fresh[-1]["ess_fraction"] != "nan"
+
+
+def rows(directory):
+    with open(directory / "curves.csv", newline="") as fh:
+        return list(csv.DictReader(fh))

@@ -45,6 +45,7 @@ def test_curves_shapes_and_pg_keeps_f_equal_p(short_task):
     )
 
 
+@pytest.mark.slow
 def test_offer_moves_the_proposal_towards_rare_events(short_task):
     curves = offer.train(short_task, SMALL, runs=4, seed=0)
     assert np.all(curves.q[:, 0, 0] == pytest.approx(0.5, abs=1e-6))

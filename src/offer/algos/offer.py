@@ -1,4 +1,9 @@
-"""OFFER (Alg. 3 with Alg. 5): a learned proposal f_psi, weights p/f_psi, trace C minimised."""
+"""OFFER (Alg. 3 with Alg. 5): a learned proposal f_psi, weights p/f_psi, trace C minimised.
+
+With ``config.defensive`` = lam > 0 the proposal is the defensive mixture lam p + (1 - lam) f_psi
+(``core/defensive.py``): the weights are p / f_lam <= 1/lam and Eq. (7) descends through
+log f_lam; lam = 0 is the paper's algorithm exactly.
+"""
 
 from __future__ import annotations
 
@@ -8,6 +13,7 @@ import jax
 import optax
 
 from offer.core.algorithm import register
+from offer.core.defensive import grad_log_f_defensive, log_f_defensive, sample_defensive
 from offer.core.secondary import secondary_optimisation, trace_cov_grad
 from offer.envvars import importance_weight
 
@@ -21,10 +27,14 @@ class Offer:
         """The proposal starts at ``config.proposal_init`` (not p), floored at ``q_min``."""
         return envvars.psi_init(config.proposal_init, config.q_min)
 
-    def weights(self, envvars: Any, psi: jax.Array, z: jax.Array) -> jax.Array:
-        """Alg. 4 lines 7-8: w = p(z) / f_psi(z)."""
+    def sample(self, envvars: Any, config: Any, key: jax.Array, psi: jax.Array) -> jax.Array:
+        """Alg. 3 line 1: z ~ f_psi (from p instead with probability lam: defensive)."""
+        return sample_defensive(envvars, key, psi, config.defensive)
+
+    def weights(self, envvars: Any, config: Any, psi: jax.Array, z: jax.Array) -> jax.Array:
+        """Alg. 4 lines 7-8: w = p(z) / f_psi(z) (or / f_lam(z))."""
         log_p = jax.vmap(envvars.log_p)(z)
-        log_f = jax.vmap(envvars.log_f, (None, 0))(psi, z)
+        log_f = jax.vmap(log_f_defensive, (None, None, 0, None))(envvars, psi, z, config.defensive)
         return importance_weight(log_p, log_f)
 
     def proposal_step(
@@ -39,7 +49,8 @@ class Offer:
         g_sqnorm: jax.Array,
     ) -> tuple[jax.Array, optax.OptState]:
         """Alg. 5: one projected Adam step down the gradient of trace C (Eq. 7)."""
-        grad_log_f = jax.vmap(envvars.grad_log_f, (None, 0))(psi, z)
+        lam = config.defensive
+        grad_log_f = jax.vmap(grad_log_f_defensive, (None, None, 0, None))(envvars, psi, z, lam)
         grad = trace_cov_grad(w, g_sqnorm, grad_log_f)
         return secondary_optimisation(optimizer, opt_state, psi, grad, envvars, config.q_min)
 

@@ -20,7 +20,11 @@ class PolicyGradient:
         """The proposal is p itself."""
         return envvars.psi_true()
 
-    def weights(self, envvars: Any, psi: jax.Array, z: jax.Array) -> jax.Array:
+    def sample(self, envvars: Any, config: Any, key: jax.Array, psi: jax.Array) -> jax.Array:
+        """z ~ p (psi is p's own parameters; a defensive mixture of p with p is p)."""
+        return envvars.sample_f(key, psi)
+
+    def weights(self, envvars: Any, config: Any, psi: jax.Array, z: jax.Array) -> jax.Array:
         """w = 1: the episodes come from p."""
         return jnp.ones(z.shape[0], jnp.float32)
 

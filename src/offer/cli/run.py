@@ -203,7 +203,8 @@ def run_experiment(
     summary = json.loads((out / "summary.json").read_text())
     for algo, s in summary.items():
         qs = ", ".join(f"{k} {v['mean']:.3f}" for k, v in s.items() if k.startswith("q_"))
-        print(f"{algo:>6}: final penalty {penalties(s)}; {qs}  ({timings[algo]:.0f}s)")
+        ess = f"; weights: ESS/n {s['ess_fraction']['median']:.2g}" if "ess_fraction" in s else ""
+        print(f"{algo:>6}: final penalty {penalties(s)}; {qs}{ess}  ({timings[algo]:.0f}s)")
     print(f"results in {out}/ (figure: {out / 'figure.png'})")
     return summary
 

@@ -1,9 +1,9 @@
 """The training algorithms over the shared loop of Alg. 3, and the table of them by name.
 
-Every algorithm draws z from its proposal f_psi, rolls out the policy and takes the primary step
-of Alg. 4 on the weighted gradient; what differs is said by an ``Algorithm``: where psi starts,
-the episodes' weights, and the proposal's own step. The algorithms themselves live in
-``offer.algos`` (one module each), which registers them here; the core never imports them.
+Every algorithm draws z from its proposal, rolls out the policy and takes the primary step of
+Alg. 4 on the weighted gradient; what differs is said by an ``Algorithm``: where psi starts, how
+z is drawn, the episodes' weights, and the proposal's own step. The algorithms themselves live
+in ``offer.algos`` (one module each), which registers them here; the core never imports them.
 """
 
 from __future__ import annotations
@@ -23,7 +23,11 @@ class Algorithm(Protocol):
         """The proposal's initial parameters psi (``envvars`` a Product, ``config`` a Config)."""
         ...
 
-    def weights(self, envvars: Any, psi: jax.Array, z: jax.Array) -> jax.Array:
+    def sample(self, envvars: Any, config: Any, key: jax.Array, psi: jax.Array) -> jax.Array:
+        """One episode's environment variables z from the algorithm's proposal (Alg. 3 line 1)."""
+        ...
+
+    def weights(self, envvars: Any, config: Any, psi: jax.Array, z: jax.Array) -> jax.Array:
         """The weight of each of a batch of episodes (z with a leading axis m) in Alg. 4."""
         ...
 

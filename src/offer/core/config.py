@@ -53,6 +53,8 @@ class Config:
     proposal_b2: float = 0.999
     proposal_init: float = 0.5
     q_min: float = 1e-3
+    max_step: float = 0.0  # a bound on the primary step's global norm (a trust region); 0: none
+    defensive: float = 0.0  # lam of the defensive mixture lam p + (1 - lam) f_psi; 0: the paper
     eval_every: int = 250
     eval_episodes: int = 10
 
@@ -103,6 +105,13 @@ class Config:
         for name in ("proposal_b1", "proposal_b2"):
             if not 0.0 <= getattr(self, name) < 1.0:
                 raise ConfigError(f"{name} must be in [0, 1), got {getattr(self, name)}")
+        if not self.max_step >= 0.0:
+            raise ConfigError(f"max_step must be >= 0 (0: no bound), got {self.max_step}")
+        if not 0.0 <= self.defensive < 1.0:
+            raise ConfigError(
+                f"defensive must be in [0, 1) (the share of episodes drawn from p), got "
+                f"{self.defensive}"
+            )
         if not 0.0 < self.q_min < 0.5:
             raise ConfigError(f"q_min must be in (0, 0.5), got {self.q_min}")
         if not self.q_min <= self.proposal_init <= 1.0 - self.q_min:

@@ -111,14 +111,24 @@ class Primary:
     step: Callable[[Any, Params, Params | None], tuple[Any, Params]]
 
 
+def bound_step(step: Params, max_step: float) -> Params:
+    """A trust region on the primary step: scaled down to global norm ``max_step`` where it is
+    longer (its direction kept); unchanged for ``max_step = 0`` (the paper)."""
+    if max_step == 0.0:
+        return step
+    clip = optax.clip_by_global_norm(max_step)
+    return clip.update(step, clip.init(step))[0]
+
+
 def make_primary(config: Config, policy: Policy) -> Primary:
-    """``config.primary``'s rule: the diagonal Newton step of Alg. 4, or Adam (ascent)."""
+    """``config.primary``'s rule: the diagonal Newton step of Alg. 4, or Adam (ascent), each
+    bounded by ``config.max_step``."""
     if config.primary == "adam":
         adam = optax.adam(config.adam_lr)
 
         def adam_step(state: Any, g: Params, h: None) -> tuple[Any, Params]:
             updates, state = adam.update(jax.tree.map(jnp.negative, g), state)
-            return state, updates
+            return state, bound_step(updates, config.max_step)
 
         return Primary(None, adam.init, adam_step)
 
@@ -126,6 +136,7 @@ def make_primary(config: Config, policy: Policy) -> Primary:
         alpha_i = step_size(
             config.alpha, config.alpha_schedule, config.alpha_tau, config.alpha_power, state.i + 1
         )
-        return diag_newton_step(state, g, h, alpha_i, config.damping)
+        state, step = diag_newton_step(state, g, h, alpha_i, config.damping)
+        return state, bound_step(step, config.max_step)
 
     return Primary(resolve_curvature(config.curvature, policy), init_primary, newton_step)

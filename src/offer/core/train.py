@@ -28,6 +28,14 @@ from offer.core.algorithm import get_algorithm
 from offer.core.config import Config, ConfigError
 from offer.core.critics import make_critic
 from offer.core.devices import parallel_over_runs
+from offer.core.diagnostics import (
+    WeightStats,
+    ess_fraction,
+    max_weight,
+    mean_w2,
+    weight_stats_add,
+    weight_stats_init,
+)
 from offer.core.evaluate import combine_strata, combined_se, evaluate_strata
 from offer.core.primary import gradient_and_hessian, make_primary
 from offer.core.rollout import Trajectory, rollout_batch
@@ -55,6 +63,7 @@ class RunState(NamedTuple):
     critic: Any  # the critic's state: Alg. 1's baseline or Alg. 2's weights
     env_steps: jax.Array
     grad_norms: GradNorms  # E[w_c^2 ||g_raw||^2] per discrete combination, for f* (secondary)
+    weight_stats: WeightStats  # the importance weights since the last evaluation (diagnostics)
 
 
 class EvalPoint(NamedTuple):
@@ -66,6 +75,9 @@ class EvalPoint(NamedTuple):
     eval_se: jax.Array
     q: jax.Array
     fstar: jax.Array  # the implied optimal proposal f* (``fstar_names``) from the last chunk
+    ess_fraction: jax.Array  # the last chunk's weights: (sum w)^2 / (n sum w^2); NaN before
+    max_w: jax.Array  # ... their largest
+    mean_w2: jax.Array  # ... and the mean of w^2
 
 
 @dataclass(frozen=True)
@@ -127,13 +139,14 @@ def make_train(task: Task, config: Config, chunk_length: int | None = None) -> T
             critic.init(),
             jnp.zeros((), jnp.int32),
             grad_norms_init(envvars.n_discrete),
+            weight_stats_init(),
         )
 
     def learn(state: RunState, trajs: Trajectory) -> RunState:
         """Alg. 4 (primary) and Alg. 5 (secondary) on a batch of m trajectories."""
         strata = jax.vmap(envvars.stratum_index)(trajs.z)
         u, q, critic_state = critic.advantages(state.critic, trajs, strata)
-        w = algorithm.weights(envvars, state.psi, trajs.z)
+        w = algorithm.weights(envvars, config, state.psi, trajs.z)
         g_raw, h_raw = jax.vmap(gradient_and_hessian, (None, None, 0, 0, 0, None, None))(
             policy, state.theta, trajs, u, q, config.gamma, primary.curvature
         )
@@ -156,15 +169,20 @@ def make_train(task: Task, config: Config, chunk_length: int | None = None) -> T
             critic=critic_state,
             env_steps=state.env_steps + jnp.sum(trajs.mask).astype(jnp.int32),
             grad_norms=grad_norms,
+            weight_stats=weight_stats_add(state.weight_stats, w),
         )
 
     def draw(states: RunState) -> tuple[RunState, jax.Array, jax.Array, jax.Array]:
-        """Alg. 3 lines 1-2 for every run: z ~ f_psi and the episodes' keys (runs x m each)."""
+        """Alg. 3 lines 1-2 for every run: z ~ f and the episodes' keys (runs x m each)."""
         runs, m = states.key.shape[0], config.batch_size
         keys = jax.vmap(lambda k: jax.random.split(k, 3))(states.key)
-        z = jax.vmap(
-            lambda k, psi: jax.vmap(envvars.sample_f, (0, None))(jax.random.split(k, m), psi)
-        )(keys[:, 1], states.psi)
+
+        def sample(key: jax.Array, psi: jax.Array) -> jax.Array:
+            return algorithm.sample(envvars, config, key, psi)
+
+        z = jax.vmap(lambda k, psi: jax.vmap(sample, (0, None))(jax.random.split(k, m), psi))(
+            keys[:, 1], states.psi
+        )
         tau_keys = jax.vmap(lambda k: jax.random.split(k, m))(keys[:, 2])
         owner = jnp.repeat(jnp.arange(runs), m)
         return (
@@ -198,9 +216,15 @@ def make_train(task: Task, config: Config, chunk_length: int | None = None) -> T
             combined_se(task, strata.var, config.eval_episodes),
             jax.vmap(envvars.report)(states.psi),
             fstar,
+            jax.vmap(ess_fraction)(states.weight_stats),
+            jax.vmap(max_weight)(states.weight_stats),
+            jax.vmap(mean_w2)(states.weight_stats),
         )
         states = states._replace(
-            eval_key=keys[:, 0], last_eval_key=keys[:, 1], grad_norms=grad_norms
+            eval_key=keys[:, 0],
+            last_eval_key=keys[:, 1],
+            grad_norms=grad_norms,
+            weight_stats=jax.vmap(lambda _: weight_stats_init())(states.key),
         )
         return states, point
 
@@ -224,6 +248,11 @@ class Curves:
     eval_se: np.ndarray  # (runs, points) the evaluation's own standard error of ``penalty``
     q: np.ndarray  # (runs, points, n_reported) the proposal's probabilities (or mean, std)
     fstar: np.ndarray  # (runs, points, n_fstar) the implied optimal proposal (NaN until seen)
+    # the importance weights over each interval (runs, points), NaN at the first point and where
+    # not recorded (results written before offer recorded them): ESS / n, the largest, mean w^2
+    ess_fraction: np.ndarray | None = None
+    max_w: np.ndarray | None = None
+    mean_w2: np.ndarray | None = None
     final_state: RunState | None = None  # every run's state after the last iteration (host)
 
 
@@ -329,5 +358,8 @@ def curves_of(
         eval_se=stacked.eval_se,
         q=stacked.q,
         fstar=stacked.fstar,
+        ess_fraction=stacked.ess_fraction,
+        max_w=stacked.max_w,
+        mean_w2=stacked.mean_w2,
         final_state=state,
     )

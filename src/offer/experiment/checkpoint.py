@@ -41,12 +41,13 @@ def _leaves(tree: Any) -> dict[str, Any]:
 
 
 def _refill(abstract: Any, stored: dict[str, Any]) -> Any:
-    """The tree of ``abstract`` from ``_leaves``' dict, its zero-size leaves made anew."""
+    """The tree of ``abstract`` from ``_leaves``' dict; its zero-size leaves and those not stored
+    (``_resumable``: zero at every checkpoint) made anew as zeros."""
     paths, treedef = jax.tree_util.tree_flatten_with_path(abstract)
     leaves = []
     for path, x in paths:
         key = re.sub(r"\W+", "_", jax.tree_util.keystr(path)).strip("_")
-        leaves.append(stored[key] if np.prod(x.shape) else np.zeros(x.shape, x.dtype))
+        leaves.append(stored[key] if key in stored else np.zeros(x.shape, x.dtype))
     return jax.tree.unflatten(treedef, leaves)
 
 
@@ -58,7 +59,7 @@ def save_params(out: str | Path, algo: str, state: Any) -> Path:
     if path.exists():
         shutil.rmtree(path)  # the caller has checked that ``out`` may be written
     path.parent.mkdir(parents=True, exist_ok=True)
-    kept = {k: v for k, v in state._asdict().items() if k != "grad_norms"}  # training's only
+    kept = {k: v for k, v in state._asdict().items() if k not in ("grad_norms", "weight_stats")}
     tree = {"theta": state.theta, "psi": state.psi, "state": kept}
     checkpointer = ocp.StandardCheckpointer()
     checkpointer.save(path, jax.device_get(tree))
@@ -80,6 +81,15 @@ def restore_params(out: str | Path, algo: str) -> dict[str, Any]:
             + (f"; its run has not finished: offer run --resume {out}" if unfinished else "")
         )
     return ocp.StandardCheckpointer().restore(path)
+
+
+UNRECORDED = ("ess_fraction", "max_w", "mean_w2")  # points of checkpoints before these
+
+
+def _resumable(state: Any) -> Any:
+    """What a checkpoint keeps of a ``RunState``: all but the weight statistics, which every
+    evaluation (so every checkpoint) resets to zero (``_refill`` makes them anew)."""
+    return state._replace(weight_stats=None)
 
 
 KEEP = 2  # checkpoints kept per algorithm: the latest, and one to fall back on
@@ -110,7 +120,7 @@ class CheckpointStore:
 
         points = jax.tree.map(lambda *xs: np.stack(xs, axis=1), *progress.points)
         args = ocp.args.Composite(
-            state=ocp.args.StandardSave(_leaves(jax.device_get(progress.state))),
+            state=ocp.args.StandardSave(_leaves(_resumable(jax.device_get(progress.state)))),
             points=ocp.args.StandardSave({k: v for k, v in points._asdict().items() if v.size}),
         )
         self.manager.save(len(progress.points) - 1, args=args, force=True)
@@ -124,7 +134,7 @@ class CheckpointStore:
         self.manager.reload()
         for step in sorted(self.manager.all_steps(), reverse=True):
             args = ocp.args.Composite(
-                state=ocp.args.StandardRestore(_leaves(abstract_state)),
+                state=ocp.args.StandardRestore(_leaves(_resumable(abstract_state))),
                 points=ocp.args.StandardRestore(),
             )
             try:
@@ -137,11 +147,14 @@ class CheckpointStore:
                 )
                 continue
             shape = np.shape(restored.points["penalty"])  # (runs, points); empty fields: (..., 0)
+            missing = {  # not stored: empty fields, and what older offers did not record (NaN)
+                k: np.full(shape, np.nan, np.float32)
+                if k in UNRECORDED
+                else np.zeros((*shape, 0), np.float32)
+                for k in EvalPoint._fields
+            }
             stacked = EvalPoint(
-                **{
-                    k: np.asarray(restored.points.get(k, np.zeros((*shape, 0), np.float32)))
-                    for k in EvalPoint._fields
-                }
+                **{k: np.asarray(restored.points.get(k, missing[k])) for k in EvalPoint._fields}
             )
             count = stacked.penalty.shape[1]
             points = [jax.tree.map(lambda x, i=i: x[:, i], stacked) for i in range(count)]

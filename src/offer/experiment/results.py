@@ -17,6 +17,7 @@ from offer.experiment.provenance import versions
 from offer.experiment.stats import summary
 
 RESULT_FILES = ("config.json", "curves.csv", "summary.json")
+WEIGHT_COLUMNS = ("ess_fraction", "max_w", "mean_w2")  # core/diagnostics.py
 
 
 class ResultsExistError(InputError, FileExistsError):
@@ -41,7 +42,8 @@ def check_writable(out: Path, force: bool) -> None:
 
 def curve_rows(task: Task, curves: Curves) -> list[dict[str, Any]]:
     """One row per run x evaluation point: algo, run, episode, env_steps, penalties, the learned
-    proposal (``q_``) and the implied optimal one (``fstar_``, NaN before its values are seen)."""
+    proposal (``q_``), the implied optimal one (``fstar_``, NaN before its values are seen) and
+    the weight diagnostics of the interval before the point (``WEIGHT_COLUMNS``, NaN at 0)."""
     strata = task.envvars.stratum_names()
     rows = []
     for run in range(curves.penalty.shape[0]):
@@ -60,6 +62,9 @@ def curve_rows(task: Task, curves: Curves) -> list[dict[str, Any]]:
                 row[f"q_{name}"] = float(curves.q[run, point, v])
             for v, name in enumerate(task.envvars.fstar_names()):
                 row[f"fstar_{name}"] = float(curves.fstar[run, point, v])
+            for name in WEIGHT_COLUMNS:
+                values = getattr(curves, name)
+                row[name] = float("nan") if values is None else float(values[run, point])
             rows.append(row)
     return rows
 
@@ -88,6 +93,9 @@ def summarise(task: Task, curves: Curves) -> dict[str, Any]:
         out[f"q_{name}"] = summary(curves.q[:, -1, v])
     for v, name in enumerate(task.envvars.fstar_names()):
         out[f"fstar_{name}"] = summary(curves.fstar[:, -1, v])
+    for name in WEIGHT_COLUMNS:
+        if getattr(curves, name) is not None:
+            out[name] = summary(getattr(curves, name)[:, -1])
     return out
 
 
@@ -167,6 +175,12 @@ def curves_of_results(out: str | Path) -> dict[str, Curves]:
             eval_se=columns["eval_se"][sel].reshape(runs, -1),
             q=grid(qs),
             fstar=grid(fstars),
+            **{
+                name: columns[name][sel].reshape(runs, -1)
+                if name in columns
+                else np.full((runs, int(sel.sum()) // runs), np.nan)
+                for name in WEIGHT_COLUMNS
+            },
         )
     return found
 

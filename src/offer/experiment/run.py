@@ -12,6 +12,7 @@ from __future__ import annotations
 import json
 import shutil
 import time
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -20,6 +21,7 @@ import jax
 import numpy as np
 
 from offer.core.config import Config
+from offer.core.diagnostics import ESS_WARNING
 from offer.core.task import Task
 from offer.core.train import Curves, Snapshot, chunk_lengths, curves_of, make_train, run_keys, train
 from offer.errors import InputError
@@ -75,6 +77,24 @@ def check_finite(now: Snapshot, algo: str, episode: int, store: CheckpointStore)
                 f"({bad.size} run(s) in all); training stopped, the last finite state is kept "
                 f"({kept}); a smaller step size (--set alpha=...) may help"
             )
+
+
+def warn_if_degenerate(task: Task, curves: Curves) -> None:
+    """One warning when a run's weights degenerated: ESS / n below ``ESS_WARNING`` at some
+    evaluation (core/diagnostics.py), naming how many runs and how far."""
+    if curves.ess_fraction is None:
+        return
+    ess = np.where(np.isnan(curves.ess_fraction), np.inf, curves.ess_fraction)
+    low = ess.min(axis=1)
+    bad = np.flatnonzero(low < ESS_WARNING)
+    if bad.size:
+        warnings.warn(
+            f"{task.name}: {curves.algo}: the importance weights degenerated in {bad.size} of "
+            f"{low.size} run(s): ESS / n fell below {ESS_WARNING:g} (lowest {low.min():.2g}, "
+            f"largest weight {np.nanmax(curves.max_w):.3g}), so a few episodes carry the whole "
+            "gradient; a defensive mixture bounds every weight by 1/lambda: --set defensive=0.1",
+            stacklevel=3,
+        )
 
 
 def record_of(task: Task, configs: list[Config], runs: int, seed: int, spec: str | None) -> dict:
@@ -151,6 +171,7 @@ def train_and_save(
                 task, config, runs, seed, bar, resume=done, after_chunk=after_chunk
             )
         timings[config.algo] = round(time.perf_counter() - start, 2)
+        warn_if_degenerate(task, curves[config.algo])
         if stopped:
             _save(out, task, record, curves, timings, force=True, final=False)
             episode = int(curves[config.algo].episode[-1])

@@ -432,7 +432,8 @@ QUICK = {"runs": 4, "episodes": 500, "eval_every": 250, "eval_episodes": 4}
 def _summary_rows(task: Task, c: dict[str, Curves]) -> list[str]:
     """Markdown tables of the final points: mean ± s.e. over runs, then the same columns' medians
     over runs (combined and, if few, per stratum penalties; the learned proposal q; the implied
-    optimal proposal f*, ``secondary.GradNorms``)."""
+    optimal proposal f*, ``secondary.GradNorms``; the weights' ESS / n over the last interval,
+    ``core/diagnostics.py``)."""
     labels = task.envvars.stratum_names()
     show = list(labels) if len(labels) <= 4 else []
     qs, fstars = task.envvars.report_names(), task.envvars.fstar_names()
@@ -440,6 +441,9 @@ def _summary_rows(task: Task, c: dict[str, Curves]) -> list[str]:
     columns += [(s, lambda cv, s=s: _stratum(task, cv, s)) for s in show]
     columns += [(f"q {n}", lambda cv, n=n: _q(task, cv, n)) for n in qs]
     columns += [(f"f* {n}", lambda cv, n=n: _fstar(task, cv, n)) for n in fstars]
+    recorded = [cv.ess_fraction for cv in c.values() if cv.ess_fraction is not None]
+    if len(recorded) == len(c) and all(np.isfinite(e[:, -1]).all() for e in recorded):
+        columns += [("ESS/n", lambda cv: cv.ess_fraction)]
     tables = (
         ("mean ± s.e.", lambda x: fmt(*_final(x))),
         ("median", lambda x: f"{np.median(x[:, -1]):,.4g}"),

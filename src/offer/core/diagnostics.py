@@ -1,0 +1,60 @@
+"""Weight diagnostics over an evaluation interval: the effective sample size fraction
+(sum w)^2 / (n sum w^2) (Kong 1992), the largest weight and the mean of w^2.
+
+ESS / n is 1 when every weight is equal and 1/n when one episode carries all the weight; when
+E_f[w] = 1 it is about 1 / E_f[w^2], so a fraction below ``ESS_WARNING`` says that the weighted
+gradient has the variance of fewer than one episode in a hundred.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+
+# Below this ESS fraction at any evaluation ``offer`` warns. A proposal that puts 0.99 on an event
+# of probability 0.01 (near the paper's ideal for mountain car, q ~ 0.8-0.9) has E_f[w^2] ~ 98,
+# a fraction of about 0.01: that is the edge of what the paper's design does on purpose; below
+# it (helicopter-gust: median E_f[w^2] of 20 to 1e31) a few episodes carry the whole gradient.
+ESS_WARNING = 0.01
+
+
+class WeightStats(NamedTuple):
+    """Running sums of one run's importance weights since the last evaluation."""
+
+    count: jax.Array
+    sum_w: jax.Array
+    sum_w2: jax.Array
+    max_w: jax.Array
+
+
+def weight_stats_init() -> WeightStats:
+    """No weights seen yet."""
+    zero = jnp.zeros((), jnp.float32)
+    return WeightStats(zero, zero, zero, zero)
+
+
+def weight_stats_add(stats: WeightStats, w: jax.Array) -> WeightStats:
+    """Add a batch of weights (leading axis m)."""
+    return WeightStats(
+        stats.count + w.shape[0],
+        stats.sum_w + jnp.sum(w),
+        stats.sum_w2 + jnp.sum(w**2),
+        jnp.maximum(stats.max_w, jnp.max(w)),
+    )
+
+
+def ess_fraction(stats: WeightStats) -> jax.Array:
+    """(sum w)^2 / (n sum w^2), in [1/n, 1]; NaN before any weight."""
+    return jnp.where(stats.count > 0, stats.sum_w**2 / (stats.count * stats.sum_w2), jnp.nan)
+
+
+def mean_w2(stats: WeightStats) -> jax.Array:
+    """The mean of w^2 (an estimate of E_f[w^2]); NaN before any weight."""
+    return jnp.where(stats.count > 0, stats.sum_w2 / jnp.maximum(stats.count, 1), jnp.nan)
+
+
+def max_weight(stats: WeightStats) -> jax.Array:
+    """The largest weight; NaN before any weight."""
+    return jnp.where(stats.count > 0, stats.max_w, jnp.nan)
