@@ -147,3 +147,25 @@ def test_fstar_window():
         assert found and 0 < float(found[1]) < 1 and math.isfinite(float(found[2]))
     assert all(line.startswith("  f* over training: [") for line in lines[1::3])
     assert all(line.startswith("  q over training:  [") for line in lines[2::3])
+
+
+@pytest.mark.slow
+def test_helicopter_levers():
+    """``python docs/helicopter/levers.py 2 4 2``: one JSON line per row, the levers applied."""
+    rows = [
+        json.loads(line)
+        for line in run_script(DOCS / "helicopter/levers.py", "2", "4", "2").splitlines()
+    ]
+    assert [(r["algo"], r.get("defensive"), r.get("max_step")) for r in rows] == [
+        ("offer", None, None),
+        ("pg", None, None),
+        ("offer", None, 0.001),
+        ("pg", None, 0.001),
+        ("offer", 0.1, None),
+        ("offer", 0.1, 0.001),
+    ]
+    for r in rows:
+        assert len(r["expected"]) == 2 and all(math.isfinite(x) for x in r["expected"])
+        assert all(0 <= c <= 1 for c in r["crashed_gust"])
+    assert rows[1]["max_w"] == 1.0  # PG: w = 1
+    assert rows[4]["max_w"] <= 10.0 * (1 + 1e-5)  # defensive 0.1: w <= 1/lambda
