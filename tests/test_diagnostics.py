@@ -37,6 +37,9 @@ def test_the_statistics_equal_numpy_on_stored_weights():
     assert float(ess_fraction(equal)) == pytest.approx(1.0)  # equal weights: every episode counts
     one = weight_stats_add(weight_stats_init(), jnp.asarray([1e6, 0.0, 0.0, 0.0]))
     assert float(ess_fraction(one)) == pytest.approx(0.25)  # one episode carries it all: 1/n
+    huge = weight_stats_add(weight_stats_init(), jnp.asarray([1e20, 1.0, 1.0]))  # w^2 > float32
+    assert float(ess_fraction(huge)) == pytest.approx(1 / 3, rel=1e-5)
+    assert float(mean_w2(huge)) == np.inf and float(max_weight(huge)) == pytest.approx(1e20)
 
 
 def test_training_records_them_per_interval(unaliased):
@@ -100,7 +103,7 @@ def test_the_warning_names_the_runs_below_the_threshold(unaliased):
             z[..., None],
             z[..., :0],
             ess_fraction=ess,
-            max_w=np.full(ess.shape, 3.0),
+            max_w=np.where(np.isnan(ess), np.nan, 3.0),
             mean_w2=z,
         )
 

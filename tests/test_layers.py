@@ -61,34 +61,19 @@ def test_the_graph_was_read():
     }
 
 
+ABOVE_CORE = ("offer.algos", "offer.tasks", "offer.envs", "offer.adapters", "offer.experiment")
+TOP = ("offer.studies", "offer.cli")
 FORBIDDEN = {
-    "offer.core": (
-        "offer.algos",
-        "offer.tasks",
-        "offer.envs",
-        "offer.adapters",
-        "offer.experiment",
-        "offer.studies",
-        "offer.cli",
-    ),
-    "offer.envvars": (
-        "offer.core",
-        "offer.tasks",
-        "offer.experiment",
-        "offer.studies",
-        "offer.cli",
-    ),
-    "offer.policies": (
-        "offer.core",
-        "offer.tasks",
-        "offer.experiment",
-        "offer.studies",
-        "offer.cli",
-    ),
-    "offer.algos": ("offer.tasks", "offer.experiment", "offer.studies", "offer.cli"),
-    "offer.tasks": ("offer.experiment", "offer.studies", "offer.cli"),
-    "offer.adapters": ("offer.experiment", "offer.studies", "offer.cli"),
-    "offer.experiment": ("offer.studies", "offer.cli"),
+    "offer.errors": ("offer.",),
+    "offer.features": ("offer.core", *ABOVE_CORE, *TOP),
+    "offer.envvars": ("offer.core", *ABOVE_CORE, *TOP),
+    "offer.policies": ("offer.core", *ABOVE_CORE, *TOP),
+    "offer.core": (*ABOVE_CORE, *TOP),
+    "offer.envs": ("offer.algos", "offer.tasks", "offer.adapters", "offer.experiment", *TOP),
+    "offer.algos": ("offer.tasks", "offer.envs", "offer.adapters", "offer.experiment", *TOP),
+    "offer.tasks": ("offer.adapters", "offer.experiment", *TOP),
+    "offer.adapters": ("offer.experiment", *TOP),
+    "offer.experiment": TOP,
     "offer.studies": ("offer.cli",),
 }
 
@@ -100,7 +85,7 @@ def test_a_layer_imports_nothing_above_it(layer):
         for m, deps in GRAPH.items()
         if layer_of(m) == layer
         for dep in deps
-        if dep.startswith(FORBIDDEN[layer])
+        if dep.startswith(FORBIDDEN[layer]) or dep == "offer"  # the package pulls in every layer
     }
     assert not bad, f"{layer} imports from above it: {sorted(bad)}"
 

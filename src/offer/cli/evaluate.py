@@ -21,7 +21,12 @@ def _cmd_evaluate(args: argparse.Namespace) -> None:
     target = directory / "evaluations" / f"{name}-{args.episodes or 'run'}.json"
     if target.exists() and not args.force:
         raise UsageError(f"{target} exists; pass --force to replace it")
-    table = evaluate_saved(directory, p, args.episodes)
+    try:
+        table = evaluate_saved(directory, p, args.episodes)
+    except (KeyError, json.JSONDecodeError) as err:  # a record that is not offer's
+        raise UsageError(
+            f"{directory}: its config.json is not a readable record ({err!r})"
+        ) from None
     target.parent.mkdir(exist_ok=True)
     target.write_text(json.dumps(table, indent=2))
     under = ", ".join(f"{k}={v:g}" for k, v in p.items()) or "the original MDP"

@@ -149,6 +149,8 @@ def read_record(path: str) -> dict[str, Any]:
             record = tomllib.loads(file.read_text())
         else:
             record = json.loads(file.read_text())
+    except OSError as err:
+        raise UsageError(f"--config {path}: cannot read it: {err}") from None
     except (ValueError, UnicodeDecodeError) as err:
         raise UsageError(
             f"--config {path} is not valid {file.suffix[1:] or 'JSON'}: {err}"

@@ -21,38 +21,42 @@ ESS_WARNING = 0.01
 
 
 class WeightStats(NamedTuple):
-    """Running sums of one run's importance weights since the last evaluation."""
+    """Running sums of one run's importance weights since the last evaluation; the sums in log
+    space (a weight of 1e20 has a square beyond float32)."""
 
     count: jax.Array
-    sum_w: jax.Array
-    sum_w2: jax.Array
+    log_sum_w: jax.Array
+    log_sum_w2: jax.Array
     max_w: jax.Array
 
 
 def weight_stats_init() -> WeightStats:
     """No weights seen yet."""
-    zero = jnp.zeros((), jnp.float32)
-    return WeightStats(zero, zero, zero, zero)
+    zero, none = jnp.zeros((), jnp.float32), jnp.full((), -jnp.inf, jnp.float32)
+    return WeightStats(zero, none, none, zero)
 
 
 def weight_stats_add(stats: WeightStats, w: jax.Array) -> WeightStats:
     """Add a batch of weights (leading axis m)."""
+    log_w = jnp.log(w)
     return WeightStats(
         stats.count + w.shape[0],
-        stats.sum_w + jnp.sum(w),
-        stats.sum_w2 + jnp.sum(w**2),
+        jnp.logaddexp(stats.log_sum_w, jax.nn.logsumexp(log_w)),
+        jnp.logaddexp(stats.log_sum_w2, jax.nn.logsumexp(2 * log_w)),
         jnp.maximum(stats.max_w, jnp.max(w)),
     )
 
 
 def ess_fraction(stats: WeightStats) -> jax.Array:
     """(sum w)^2 / (n sum w^2), in [1/n, 1]; NaN before any weight."""
-    return jnp.where(stats.count > 0, stats.sum_w**2 / (stats.count * stats.sum_w2), jnp.nan)
+    log_ess = 2 * stats.log_sum_w - jnp.log(jnp.maximum(stats.count, 1)) - stats.log_sum_w2
+    return jnp.where(stats.count > 0, jnp.exp(log_ess), jnp.nan)
 
 
 def mean_w2(stats: WeightStats) -> jax.Array:
     """The mean of w^2 (an estimate of E_f[w^2]); NaN before any weight."""
-    return jnp.where(stats.count > 0, stats.sum_w2 / jnp.maximum(stats.count, 1), jnp.nan)
+    log_mean = stats.log_sum_w2 - jnp.log(jnp.maximum(stats.count, 1))
+    return jnp.where(stats.count > 0, jnp.exp(log_mean), jnp.nan)
 
 
 def max_weight(stats: WeightStats) -> jax.Array:

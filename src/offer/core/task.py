@@ -57,7 +57,8 @@ class Environment:
 
     def terminates(self, key: jax.Array, state: Any, action: jax.Array) -> jax.Array | None:
         """Whether this step ends the episode by the environment's own termination, ignoring
-        the step cap (a goal reached on the last step); None when it cannot be told apart."""
+        the step cap (a goal reached on the last step); None when it cannot be told apart.
+        A subclass that ends its episodes in another way overrides it (or returns None)."""
         return None
 
 

@@ -17,6 +17,7 @@ from typing import Any
 import jax
 import numpy as np
 
+from offer.core.diagnostics import weight_stats_init
 from offer.core.train import EvalPoint, Snapshot
 from offer.errors import InputError
 from offer.experiment.results import NotResultsError
@@ -41,13 +42,12 @@ def _leaves(tree: Any) -> dict[str, Any]:
 
 
 def _refill(abstract: Any, stored: dict[str, Any]) -> Any:
-    """The tree of ``abstract`` from ``_leaves``' dict; its zero-size leaves and those not stored
-    (``_resumable``: zero at every checkpoint) made anew as zeros."""
+    """The tree of ``abstract`` from ``_leaves``' dict, its zero-size leaves made anew."""
     paths, treedef = jax.tree_util.tree_flatten_with_path(abstract)
     leaves = []
     for path, x in paths:
         key = re.sub(r"\W+", "_", jax.tree_util.keystr(path)).strip("_")
-        leaves.append(stored[key] if key in stored else np.zeros(x.shape, x.dtype))
+        leaves.append(stored[key] if np.prod(x.shape) else np.zeros(x.shape, x.dtype))
     return jax.tree.unflatten(treedef, leaves)
 
 
@@ -88,8 +88,16 @@ UNRECORDED = ("ess_fraction", "max_w", "mean_w2")  # points of checkpoints befor
 
 def _resumable(state: Any) -> Any:
     """What a checkpoint keeps of a ``RunState``: all but the weight statistics, which every
-    evaluation (so every checkpoint) resets to zero (``_refill`` makes them anew)."""
+    evaluation (so every checkpoint) resets (``_restored`` makes them anew)."""
     return state._replace(weight_stats=None)
+
+
+def _restored(abstract: Any, stored: dict[str, Any]) -> Any:
+    """A whole ``RunState`` from a checkpoint's leaves, its weight statistics fresh."""
+    state = _refill(_resumable(abstract), stored)
+    runs = jax.tree.leaves(abstract)[0].shape[0]
+    fresh = jax.vmap(lambda _: weight_stats_init())(np.zeros(runs))
+    return state._replace(weight_stats=jax.device_get(fresh))
 
 
 KEEP = 2  # checkpoints kept per algorithm: the latest, and one to fall back on
@@ -158,7 +166,7 @@ class CheckpointStore:
             )
             count = stacked.penalty.shape[1]
             points = [jax.tree.map(lambda x, i=i: x[:, i], stacked) for i in range(count)]
-            return Snapshot(_refill(abstract_state, jax.device_get(restored.state)), points)
+            return Snapshot(_restored(abstract_state, jax.device_get(restored.state)), points)
         if self.manager.all_steps():
             raise InputError(
                 f"no usable checkpoint in {self.path} (every one is unreadable: damaged, or "

@@ -9,6 +9,7 @@ import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
+from offer.errors import InputError
 from offer.experiment.results import load_results
 from offer.experiment.stats import mean_se
 
@@ -128,5 +129,8 @@ def plot_results(out: str | Path, figure: str | Path | None = None) -> Path:
     _plot_final_runs(ax_r, curves, algos, strata)
     fig.tight_layout()
     path = Path(figure) if figure is not None else out / "figure.png"
-    fig.savefig(path, dpi=120)
+    try:
+        fig.savefig(path, dpi=120)
+    except OSError as err:
+        raise InputError(f"cannot write the figure {path}: {err}") from None
     return path

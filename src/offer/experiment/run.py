@@ -84,7 +84,8 @@ def warn_if_degenerate(task: Task, curves: Curves) -> None:
     evaluation (core/diagnostics.py), naming how many runs and how far."""
     if curves.ess_fraction is None:
         return
-    ess = np.where(np.isnan(curves.ess_fraction), np.inf, curves.ess_fraction)
+    seen = ~np.isnan(curves.max_w)  # NaN ESS with weights seen: all of them under/overflowed
+    ess = np.where(seen, np.nan_to_num(curves.ess_fraction, nan=0.0), np.inf)
     low = ess.min(axis=1)
     bad = np.flatnonzero(low < ESS_WARNING)
     if bad.size:

@@ -31,7 +31,10 @@ class CompareError(InputError):
 def _cells(directory: Path) -> list[tuple[Path, dict[str, Any]]]:
     """(results directory, its parameters) for a sweep's finished cells or one results dir."""
     if (directory / INDEX).is_file():
-        index = json.loads((directory / INDEX).read_text())
+        try:
+            index = json.loads((directory / INDEX).read_text())
+        except ValueError as err:
+            raise CompareError(f"{directory / INDEX} is not valid JSON: {err}") from None
         return [
             (directory / name, dict(record.get("params", {}), seed=record.get("seed")))
             for name, record in index["cells"].items()

@@ -346,8 +346,11 @@ def prepare(spec_path: str | Path, out: str | Path) -> tuple[Spec, Path, Index]:
         )
     if out.is_dir() and any(out.iterdir()) and not (out / SPEC_COPY).is_file():
         raise SweepError(f"{out} is not empty and holds no sweep; choose another --out")
-    out.mkdir(parents=True, exist_ok=True)
-    (out / SPEC_COPY).write_text(text)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        (out / SPEC_COPY).write_text(text)
+    except OSError as err:
+        raise SweepError(f"--out {out}: cannot write the sweep there: {err}") from None
     return spec, out, Index(out, spec, text)
 
 
