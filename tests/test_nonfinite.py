@@ -49,4 +49,7 @@ def curves_point(curves, i):
         curves.eval_se[:, i],
         curves.q[:, i],
         curves.fstar[:, i],
+        curves.ess_fraction[:, i],
+        curves.max_w[:, i],
+        curves.mean_w2[:, i],
     )

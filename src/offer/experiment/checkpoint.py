@@ -122,6 +122,10 @@ class CheckpointStore:
             self.path, options=ocp.CheckpointManagerOptions(max_to_keep=KEEP, create=True)
         )
 
+    def steps(self) -> list[int]:
+        """The evaluation points after which a checkpoint is kept (oldest first)."""
+        return sorted(self.manager.all_steps())
+
     def save(self, progress: Any) -> None:
         """Write a checkpoint after ``len(progress.points) - 1`` chunks (blocking)."""
         import orbax.checkpoint as ocp

@@ -70,7 +70,7 @@ def check_finite(now: Snapshot, algo: str, episode: int, store: CheckpointStore)
         values = np.concatenate(leaves, axis=1)
         bad = np.flatnonzero(~np.all(np.isfinite(values), axis=1))
         if bad.size:
-            steps = store.manager.all_steps()
+            steps = store.steps()
             kept = f"checkpoint {max(steps)} in {store.path}" if steps else "no checkpoint yet"
             raise NonFiniteError(
                 f"{algo}: run {int(bad[0])} has a non-finite {what} by episode {episode} "
