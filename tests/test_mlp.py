@@ -63,7 +63,11 @@ def _float64(tree):
 
 
 @pytest.mark.parametrize(
-    "name", [pytest.param(n, marks=pytest.mark.slow) if n == "discrete" else n for n in POLICIES]
+    "name",
+    [
+        pytest.param(n, marks=pytest.mark.slow) if n in ("discrete", "gaussian") else n
+        for n in POLICIES
+    ],
 )
 def test_per_layer_fisher_equals_per_step_autodiff(name):
     policy = POLICIES[name]
