@@ -86,8 +86,8 @@ def test_the_columns_are_written_and_read_back(tmp_path, unaliased):
 
 
 def test_the_warning_names_the_runs_below_the_threshold(unaliased):
-    """warn_if_degenerate on hand-made curves: silent above ESS_WARNING (and for NaN, the first
-    point), one warning naming how many runs fell below it."""
+    """warn_if_degenerate on hand-made curves: silent while the median run stays above
+    ESS_WARNING (NaN at the first point is not a dip), one warning naming how many fell below."""
     from offer.core.train import Curves
 
     def curves(ess):
@@ -110,5 +110,8 @@ def test_the_warning_names_the_runs_below_the_threshold(unaliased):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         warn_if_degenerate(unaliased, curves([[np.nan, 0.5, 0.2], [np.nan, ESS_WARNING, 0.9]]))
-    with pytest.warns(UserWarning, match=r"in 1 of 2 run\(s\).*lowest 0.002.*largest weight 3"):
-        warn_if_degenerate(unaliased, curves([[np.nan, 0.5, 0.002], [np.nan, 0.3, 0.9]]))
+        one_dip = [[np.nan, 0.5, 0.002], [np.nan, 0.3, 0.9], [np.nan, 0.4, 0.6]]
+        warn_if_degenerate(unaliased, curves(one_dip))  # one run's dip: the median run is fine
+    most = [[np.nan, 0.5, 0.002], [np.nan, 0.003, 0.9], [np.nan, 0.4, 0.6]]
+    with pytest.warns(UserWarning, match=r"in 2 of 3 run\(s\).*lowest 0.002.*largest weight 3"):
+        warn_if_degenerate(unaliased, curves(most))

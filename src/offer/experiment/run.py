@@ -80,18 +80,20 @@ def check_finite(now: Snapshot, algo: str, episode: int, store: CheckpointStore)
 
 
 def warn_if_degenerate(task: Task, curves: Curves) -> None:
-    """One warning when a run's weights degenerated: ESS / n below ``ESS_WARNING`` at some
-    evaluation (core/diagnostics.py), naming how many runs and how far."""
+    """One warning when the weights degenerated in the typical run: the median over runs of each
+    run's lowest ESS / n below ``ESS_WARNING`` (core/diagnostics.py; a single run's dip is not
+    enough: 1 of 48 faithful mountain-car runs dips to 0.005 once), naming how many and how far."""
     if curves.ess_fraction is None:
         return
     seen = ~np.isnan(curves.max_w)  # NaN ESS with weights seen: all of them under/overflowed
     ess = np.where(seen, np.nan_to_num(curves.ess_fraction, nan=0.0), np.inf)
     low = ess.min(axis=1)
     bad = np.flatnonzero(low < ESS_WARNING)
-    if bad.size:
+    if np.median(low) < ESS_WARNING:
         warnings.warn(
             f"{task.name}: {curves.algo}: the importance weights degenerated in {bad.size} of "
-            f"{low.size} run(s): ESS / n fell below {ESS_WARNING:g} (lowest {low.min():.2g}, "
+            f"{low.size} run(s): ESS / n fell below {ESS_WARNING:g} (the median run's lowest "
+            f"{np.median(low):.2g}, the lowest {low.min():.2g}, "
             f"largest weight {np.nanmax(curves.max_w):.3g}), so a few episodes carry the whole "
             "gradient; a defensive mixture bounds every weight by 1/lambda: --set defensive=0.1",
             stacklevel=3,
