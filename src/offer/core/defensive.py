@@ -26,9 +26,7 @@ def sample_defensive(envvars: Any, key: jax.Array, psi: jax.Array, lam: float) -
 def log_f_defensive(envvars: Any, psi: jax.Array, z: jax.Array, lam: float) -> jax.Array:
     """log f_lam(z) = log(lam p(z) + (1 - lam) f_psi(z)), in log space."""
     log_f = envvars.log_f(psi, z)
-    if lam == 0.0:
-        return log_f
-    return jnp.logaddexp(jnp.log(lam) + envvars.log_p(z), jnp.log1p(-lam) + log_f)
+    return log_f if lam == 0.0 else _log_mixture(envvars.log_p(z), log_f, lam)
 
 
 def grad_log_f_defensive(envvars: Any, psi: jax.Array, z: jax.Array, lam: float) -> jax.Array:
@@ -36,5 +34,11 @@ def grad_log_f_defensive(envvars: Any, psi: jax.Array, z: jax.Array, lam: float)
     grad = envvars.grad_log_f(psi, z)
     if lam == 0.0:
         return grad
-    share = jnp.exp(jnp.log1p(-lam) + envvars.log_f(psi, z) - log_f_defensive(envvars, psi, z, lam))
+    log_f = envvars.log_f(psi, z)
+    share = jnp.exp(jnp.log1p(-lam) + log_f - _log_mixture(envvars.log_p(z), log_f, lam))
     return share * grad
+
+
+def _log_mixture(log_p: jax.Array, log_f: jax.Array, lam: float) -> jax.Array:
+    """log(lam p + (1 - lam) f) from log p and log f."""
+    return jnp.logaddexp(jnp.log(lam) + log_p, jnp.log1p(-lam) + log_f)

@@ -36,6 +36,11 @@ def weight_stats_init() -> WeightStats:
     return WeightStats(zero, none, none, zero)
 
 
+def weight_stats_fresh(runs: int) -> WeightStats:
+    """No weights seen yet, for each of a batch of runs (a leading axis)."""
+    return jax.tree.map(lambda x: jnp.broadcast_to(x, (runs,)), weight_stats_init())
+
+
 def weight_stats_add(stats: WeightStats, w: jax.Array) -> WeightStats:
     """Add a batch of weights (leading axis m)."""
     log_w = jnp.log(w)

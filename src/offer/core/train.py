@@ -34,6 +34,7 @@ from offer.core.diagnostics import (
     max_weight,
     mean_w2,
     weight_stats_add,
+    weight_stats_fresh,
     weight_stats_init,
 )
 from offer.core.evaluate import combine_strata, combined_se, evaluate_strata
@@ -224,7 +225,7 @@ def make_train(task: Task, config: Config, chunk_length: int | None = None) -> T
             eval_key=keys[:, 0],
             last_eval_key=keys[:, 1],
             grad_norms=grad_norms,
-            weight_stats=jax.vmap(lambda _: weight_stats_init())(states.key),
+            weight_stats=weight_stats_fresh(states.key.shape[0]),
         )
         return states, point
 

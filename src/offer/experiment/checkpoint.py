@@ -17,7 +17,7 @@ from typing import Any
 import jax
 import numpy as np
 
-from offer.core.diagnostics import weight_stats_init
+from offer.core.diagnostics import weight_stats_fresh
 from offer.core.train import EvalPoint, Snapshot
 from offer.errors import InputError
 from offer.experiment.results import NotResultsError
@@ -96,8 +96,7 @@ def _restored(abstract: Any, stored: dict[str, Any]) -> Any:
     """A whole ``RunState`` from a checkpoint's leaves, its weight statistics fresh."""
     state = _refill(_resumable(abstract), stored)
     runs = jax.tree.leaves(abstract)[0].shape[0]
-    fresh = jax.vmap(lambda _: weight_stats_init())(np.zeros(runs))
-    return state._replace(weight_stats=jax.device_get(fresh))
+    return state._replace(weight_stats=jax.device_get(weight_stats_fresh(runs)))
 
 
 KEEP = 2  # checkpoints kept per algorithm: the latest, and one to fall back on
