@@ -187,11 +187,14 @@ def test_reproduce_lean_keeps_what_a_reader_needs(tmp_path, monkeypatch):
     study.reproduce(full, quick=True, panels=study.PANELS)
     study.reproduce(lean, quick=True, panels=study.PANELS, lean=True)
     assert {p.name for p in (full / "panel-a").iterdir()} >= {"checkpoints", "params", "figure.png"}
-    kept = {p.name for p in (lean / "panel-a").iterdir()}
-    assert kept == {"config.json", "run.json", "curves.csv", "summary.json"}
+    files = {"config.json", "run.json", "curves.csv", "summary.json"}
+    assert {p.name for p in (lean / "panel-a").iterdir()} == files | {"robust"}
+    assert {p.name for p in (lean / "panel-a" / "robust").iterdir()} == files
     assert (lean / "panel-a.png").stat().st_size > 10_000
-    for name in kept - {"config.json", "run.json"}:  # the same numbers either way
-        assert (lean / "panel-a" / name).read_bytes() == (full / "panel-a" / name).read_bytes()
+    for name in files - {"config.json", "run.json"}:  # the same numbers either way
+        for part in ("panel-a", "panel-a/robust"):
+            assert (lean / part / name).read_bytes() == (full / part / name).read_bytes()
+    assert "Beyond the paper: the robust preset" in (lean / "report.md").read_text()
     assert main(["plot", str(lean / "panel-a")]) == 0  # what is kept still plots
 
 

@@ -10,6 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+import offer
 from offer.core.defensive import grad_log_f_defensive, log_f_defensive, sample_defensive
 from offer.envvars import Bernoulli, Beta, Categorical, Normal, Product, importance_weight
 
@@ -118,34 +119,75 @@ def norm_of(tree):
     return np.sqrt(sum(np.sum(np.square(np.asarray(x, np.float64))) for x in jax.tree.leaves(tree)))
 
 
-def test_the_step_bound_keeps_the_direction_and_never_exceeds_the_bound():
-    """core/primary.bound_step: |step| <= max_step, the unbounded step's direction, and short
-    steps (and max_step = 0) unchanged."""
-    from offer.core.primary import bound_step
+def test_the_trust_region_keeps_the_direction_and_bounds_by_the_running_scale():
+    """core/primary.bound_step against a NumPy reference over a sequence of steps of wildly
+    different sizes: each bounded step's norm is min(|step|, ratio x the geometric mean of the
+    bounded norms before it, averaged over TRUST_WINDOW), its direction is the step's, and the
+    first step is not bounded."""
+    from offer.core.primary import TRUST_WINDOW, bound_step, trust_init
 
     rng = np.random.default_rng(4)
-    for scale in (1e-3, 1.0, 1e3, 1e6):
+    ratio, state, ref_log, ref_n = 3.0, trust_init(), 0.0, 0
+    scales = np.exp(rng.normal(size=250)) * np.where(rng.random(250) < 0.05, 1e4, 1.0)
+    scales[0] = 1e-3  # a zero step changes nothing (below)
+    clipped = 0
+    for i, scale in enumerate(scales):
         step = {
             "w": jnp.asarray(rng.normal(size=(5, 3)) * scale, jnp.float32),
             "b": jnp.asarray(rng.normal(size=3) * scale, jnp.float32),
         }
+        if i == 7:
+            step = jax.tree.map(jnp.zeros_like, step)
         norm = float(norm_of(step))
-        bounded = bound_step(step, 0.5)
-        assert float(norm_of(bounded)) <= 0.5 * (1 + 1e-5)
-        ratio = float(norm_of(bounded)) / norm
+        state, bounded = bound_step(state, step, ratio)
+        limit = np.inf if ref_n == 0 else ratio * np.exp(ref_log)
+        expected = min(norm, limit)
+        np.testing.assert_allclose(float(norm_of(bounded)), expected, rtol=2e-4)
         for k in step:  # the same direction: a positive multiple of the unbounded step
-            np.testing.assert_allclose(bounded[k], ratio * step[k], rtol=1e-5, atol=1e-12)
-        if norm <= 0.5:
-            assert all(np.array_equal(bounded[k], step[k]) for k in step)
-        assert all(np.array_equal(bound_step(step, 0.0)[k], step[k]) for k in step)
+            factor = expected / norm if norm > 0 else 1.0
+            np.testing.assert_allclose(bounded[k], factor * step[k], rtol=2e-4, atol=1e-30)
+        if norm > 0:
+            ref_n += 1
+            ref_log += (np.log(expected) - ref_log) / min(ref_n, TRUST_WINDOW)
+        clipped += norm > limit
+    assert clipped >= 10  # the outliers (5% at 10^4 x) were cut
+    np.testing.assert_allclose(float(state.log_norm), ref_log, rtol=1e-4, atol=1e-4)
 
 
-def test_training_with_the_step_bound_moves_theta_by_at_most_the_bound(unaliased):
+def test_training_with_the_trust_region_bounds_theta_s_moves(unaliased):
+    """In training, theta's move at every update is at most ratio x the running scale of the
+    moves before it (the first one free): the bound acts on the step Alg. 4 takes."""
     from offer.core.train import make_train
 
-    config = unaliased.defaults.replace(episodes=1, eval_every=1, eval_episodes=1, max_step=0.01)
+    ratio = 1.5
+    config = unaliased.defaults.replace(
+        episodes=40, eval_every=1, eval_episodes=1, trust_ratio=ratio
+    )
     trainer = make_train(unaliased, config)
     states = jax.jit(jax.vmap(trainer.init))(jax.random.split(jax.random.PRNGKey(0), 3))
-    moved, _ = jax.jit(trainer.chunk)(states)
-    step = np.linalg.norm(np.asarray(moved.theta - states.theta).reshape(3, -1), axis=1)
-    assert np.all(step <= 0.01 * (1 + 1e-4)) and np.all(step > 0)
+    chunk = jax.jit(trainer.chunk)
+    moves = []
+    for _ in range(40):
+        moved, _ = chunk(states)
+        moves.append(np.linalg.norm(np.asarray(moved.theta - states.theta).reshape(3, -1), axis=1))
+        states = moved
+    moves = np.asarray(moves, np.float64)  # (updates, runs)
+    for run in range(3):
+        log_ref, n = 0.0, 0
+        for move in moves[:, run]:
+            if n:
+                assert move <= ratio * np.exp(log_ref) * (1 + 1e-3)
+            if move > 0:
+                n += 1
+                log_ref += (np.log(move) - log_ref) / n
+    assert np.all(moves.max(axis=0) > 0)
+
+
+def test_an_unbounded_config_keeps_the_paper_s_primary_state(unaliased):
+    """trust_ratio = 0 adds no state: checkpoints and the faithful numbers are those of before."""
+    from offer.core.primary import PrimaryState, make_primary
+
+    primary = make_primary(unaliased.defaults, unaliased.policy)
+    assert isinstance(primary.init(unaliased.policy.init(None)), PrimaryState)
+    with pytest.raises(offer.ConfigError, match="trust_ratio"):
+        unaliased.defaults.replace(trust_ratio=0.5)

@@ -68,7 +68,7 @@ def test_the_warning_fires_on_degenerate_weights_and_not_on_the_faithful_task(un
     driven_config = config.replace(proposal_init=0.999, batch_size=20, episodes=200, eval_every=100)
     driven = offer.train(unaliased, driven_config, runs=2, seed=0)
     assert np.nanmin(driven.ess_fraction) < ESS_WARNING and np.nanmax(driven.max_w) > 500
-    with pytest.warns(UserWarning, match=r"degenerated in \d of 2 run\(s\).*defensive"):
+    with pytest.warns(UserWarning, match=r"degenerated in \d of 2 run\(s\).*--preset robust"):
         warn_if_degenerate(unaliased, driven)
 
 

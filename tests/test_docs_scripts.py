@@ -151,21 +151,37 @@ def test_fstar_window():
 
 @pytest.mark.slow
 def test_helicopter_levers():
-    """``python docs/helicopter/levers.py 2 4 2``: one JSON line per row, the levers applied."""
-    rows = [
-        json.loads(line)
-        for line in run_script(DOCS / "helicopter/levers.py", "2", "4", "2").splitlines()
-    ]
-    assert [(r["algo"], r.get("defensive"), r.get("max_step")) for r in rows] == [
-        ("offer", None, None),
-        ("pg", None, None),
-        ("offer", None, 0.001),
-        ("pg", None, 0.001),
-        ("offer", 0.1, None),
-        ("offer", 0.1, 0.001),
+    """``python docs/helicopter/levers.py 2 4 --rows ...``: one JSON line per row asked for,
+    its levers and policy applied."""
+    names = ["pg", "offer-defensive", "offer-defensive-trust-squashed", "pg-trust-residual"]
+    out = run_script(DOCS / "helicopter/levers.py", "2", "4", "--rows", *names)
+    rows = [json.loads(line) for line in out.splitlines()]
+    assert [
+        (r["row"], r["algo"], r.get("defensive"), r.get("trust_ratio"), r["policy"]) for r in rows
+    ] == [
+        ("pg", "pg", None, None, "linear"),
+        ("offer-defensive", "offer", 0.1, None, "linear"),
+        ("offer-defensive-trust-squashed", "offer", 0.1, 3.0, "squashed"),
+        ("pg-trust-residual", "pg", None, 3.0, "residual"),
     ]
     for r in rows:
         assert len(r["expected"]) == 2 and all(math.isfinite(x) for x in r["expected"])
         assert all(0 <= c <= 1 for c in r["crashed_gust"])
-    assert rows[1]["max_w"] == 1.0  # PG: w = 1
-    assert rows[4]["max_w"] <= 10.0 * (1 + 1e-5)  # defensive 0.1: w <= 1/lambda
+    assert rows[0]["max_w"] == 1.0  # PG: w = 1
+    assert rows[1]["max_w"] <= 10.0 * (1 + 1e-5)  # defensive 0.1: w <= 1/lambda
+
+
+@pytest.mark.slow
+def test_robust_table(tmp_path):
+    """``python docs/robust/table.py 2 robot-arm``: faithful and robust rows of OFFER and PG (and
+    squashing alone), the arm's lost runs counted, and the table printed from them."""
+    out = run_script(DOCS / "robust/table.py", "2", "robot-arm")
+    rows = [json.loads(line) for line in out.splitlines()]
+    assert [(r["preset"], r["algo"]) for r in rows] == [
+        (p, a) for p in ("faithful", "robust", "squashed") for a in ("offer", "pg")
+    ]
+    assert all(0 <= r["lost"] <= r["safe_at_end"] + r["lost"] <= 2 for r in rows)
+    saved = tmp_path / "rows.jsonl"
+    saved.write_text(out)
+    printed = run_script(DOCS / "robust/table.py", "--table", str(saved))
+    assert printed.count("| robot-arm |") == 6 and "s.e.)" in printed

@@ -51,7 +51,7 @@ def replay(make_env, apply, task, traj, keys, z, theta, owner):
             action, dist = task.policy.act(theta[owner[b]], idx, val, noise[t])
             np.testing.assert_array_equal(traj.action[b, t], action, err_msg=f"b={b} t={t}")
             np.testing.assert_allclose(traj.dist[b, t], dist, rtol=1e-6, err_msg=f"b={b} t={t}")
-            a = np.asarray(traj.action[b, t])
+            a = np.asarray(task.policy.env_action(traj.action[b, t]))
             a = int(a) if a.ndim == 0 else a.astype(np.float32).reshape(env.action_space.shape)
             obs, reward, terminated, truncated, _ = env.step(a)
             assert traj.penalty[b, t] == np.float32(-reward), (b, t)
@@ -104,6 +104,23 @@ def test_pendulum_transitions_equal_stepping_by_hand():
     np.testing.assert_array_equal(lengths, [200, 200, 200])  # truncated by the time limit
     # actions beyond the torque bound are recorded as drawn (the env clips them)
     assert np.abs(np.asarray(traj.action)).max() > task.env.action_space.high[0]
+
+
+def test_a_squashed_policy_sends_actions_inside_the_box():
+    """with_squashed on Pendulum: the Box's bounds, the env stepped with env_action(u) (replayed
+    by hand), the stored u beyond the bound and every action sent inside it."""
+    task = offer.with_squashed(
+        gymnasium_task("Pendulum-v1", Product(heavy=Bernoulli(0.5)), set_mass)
+    )
+    assert task.policy.low == (-2.0,) and task.policy.high == (2.0,)
+    keys = jax.random.split(jax.random.PRNGKey(2), 3)
+    z = jnp.array([[0.0], [1.0], [1.0]])
+    theta = random_theta(task, 3, 2.0)
+    owner = jnp.arange(3)
+    traj = task.env.rollout_batch(keys, task, theta, z, owner)
+    replay(lambda: gymnasium.make("Pendulum-v1"), set_mass, task, traj, keys, z, theta, owner)
+    assert np.abs(np.asarray(traj.action)).max() > 2.0
+    assert np.abs(np.asarray(task.policy.env_action(traj.action))).max() <= 2.0
 
 
 def test_frozen_lake_discrete_observations_are_one_hot():

@@ -1,55 +1,81 @@
 """The robust levers on ``helicopter-gust`` (docs/design.md s.11), each on and off, OFFER and PG.
 
-Trains 16 runs x 10,000 episodes per row (seed 0), then evaluates every run's final policy with
-100 episodes per stratum (``studies.helicopter.final_strata``) and prints one JSON line per row:
-``python docs/helicopter/levers.py [RUNS [EPISODES]] > levers.jsonl``.
+Trains RUNS runs x EPISODES episodes per row (seed 0), then evaluates every run's final policy
+with 100 episodes per stratum (``studies.helicopter.final_strata``) and prints one JSON line per
+row: ``python docs/helicopter/levers.py [RUNS [EPISODES]] [--rows NAME ...] > levers.jsonl``.
 """
 
+import argparse
 import json
-import sys
 import time
 
 import numpy as np
 
 import offer
 from offer.studies.helicopter import final_strata
+from offer.tasks.mlp import with_residual, with_squashed
 
-ROWS = (
-    ("offer", {}),
-    ("pg", {}),
-    ("offer", {"max_step": 0.001}),
-    ("pg", {"max_step": 0.001}),
-    ("offer", {"defensive": 0.1}),
-    ("offer", {"defensive": 0.1, "max_step": 0.001}),
-)
+BOUND = {"trust_ratio": 3.0}
+BOTH = {"defensive": 0.1, **BOUND}
+ROWS = {  # name: (algo, config changes, policy)
+    "offer": ("offer", {}, "linear"),
+    "pg": ("pg", {}, "linear"),
+    "offer-defensive": ("offer", {"defensive": 0.1}, "linear"),
+    "offer-trust": ("offer", BOUND, "linear"),
+    "pg-trust": ("pg", BOUND, "linear"),
+    "offer-defensive-trust": ("offer", BOTH, "linear"),
+    "offer-defensive-trust-squashed": ("offer", BOTH, "squashed"),
+    "pg-trust-squashed": ("pg", BOUND, "squashed"),
+    "offer-defensive-trust-residual": ("offer", BOTH, "residual"),
+    "pg-trust-residual": ("pg", BOUND, "residual"),
+}
+POLICIES = {"linear": lambda t: t, "squashed": with_squashed, "residual": with_residual}
 START = 2792  # the baseline controller's expected cost (docs/helicopter/README.md)
 
 
-def main(runs: int = 16, episodes: int = 10_000, episodes_per_stratum: int = 100) -> None:
-    """Train and evaluate every row; print each as a JSON line."""
-    task = offer.make("helicopter-gust")
-    base = task.defaults.replace(eval_every=min(1000, episodes), episodes=episodes)
-    for algo, changes in ROWS:
-        start = time.perf_counter()
-        curves = offer.train(task, base.replace(algo=algo, **changes), runs=runs, seed=0)
-        final = final_strata(task, curves.final_state.theta, episodes=episodes_per_stratum)
-        ess = curves.ess_fraction[:, 1:]
-        row = {
-            "algo": algo,
-            **changes,
-            "expected": final.combined.tolist(),
-            "calm": final.cost[:, 0].tolist(),
-            "gust": final.cost[:, 1].tolist(),
-            "crashed_calm": final.crashed[:, 0].tolist(),
-            "crashed_gust": final.crashed[:, 1].tolist(),
-            "above_2x_start": int(np.sum(final.combined > 2 * START)),
-            "ess_final": ess[:, -1].tolist(),
-            "ess_lowest": np.min(ess, axis=1).tolist(),
-            "max_w": float(np.max(curves.max_w[:, 1:])),
-            "seconds": round(time.perf_counter() - start),
-        }
-        print(json.dumps(row), flush=True)
+def row(name: str, runs: int, episodes: int, episodes_per_stratum: int = 100) -> dict:
+    """Train and evaluate one row."""
+    algo, changes, policy = ROWS[name]
+    task = POLICIES[policy](offer.make("helicopter-gust"))
+    config = task.defaults.replace(
+        eval_every=min(1000, episodes), episodes=episodes, algo=algo, **changes
+    )
+    start = time.perf_counter()
+    curves = offer.train(task, config, runs=runs, seed=0)
+    final = final_strata(task, curves.final_state.theta, episodes=episodes_per_stratum)
+    ess = curves.ess_fraction[:, 1:]
+    return {
+        "row": name,
+        "algo": algo,
+        **changes,
+        "policy": policy,
+        "runs": runs,
+        "episodes": episodes,
+        "expected": final.combined.tolist(),
+        "calm": final.cost[:, 0].tolist(),
+        "gust": final.cost[:, 1].tolist(),
+        "crashed_calm": final.crashed[:, 0].tolist(),
+        "crashed_gust": final.crashed[:, 1].tolist(),
+        "above_2x_start": int(np.sum(final.combined > 2 * START)),
+        "curve": np.asarray(curves.penalty).tolist(),
+        "curve_episode": np.asarray(curves.episode).tolist(),
+        "ess_final": ess[:, -1].tolist(),
+        "ess_lowest": np.min(ess, axis=1).tolist(),
+        "max_w": float(np.max(curves.max_w[:, 1:])),
+        "seconds": round(time.perf_counter() - start),
+    }
+
+
+def main() -> None:
+    """Train and evaluate the rows asked for (all by default); print each as a JSON line."""
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("runs", nargs="?", type=int, default=16)
+    parser.add_argument("episodes", nargs="?", type=int, default=10_000)
+    parser.add_argument("--rows", nargs="+", choices=list(ROWS), default=list(ROWS))
+    args = parser.parse_args()
+    for name in args.rows:
+        print(json.dumps(row(name, args.runs, args.episodes)), flush=True)
 
 
 if __name__ == "__main__":
-    main(*map(int, sys.argv[1:4]))
+    main()

@@ -59,7 +59,7 @@ from gymnasium.utils import seeding
 
 from offer.core.config import ConfigError
 from offer.core.task import Environment, Task, is_host
-from offer.policies import MLP, LinearGaussian, LinearSoftmax
+from offer.policies import MLP, LinearGaussian, LinearSoftmax, Residual, Squashed
 from offer.tasks.loading import make as make_task
 
 GYMNASIUM_IDS: dict[str, str] = {
@@ -82,9 +82,12 @@ def _asked(env: Any) -> Environment:
 def _action_space(task: Task) -> spaces.Space:
     """Discrete for a softmax policy; a Box (bounded where the env says so) for a Gaussian."""
     policy, env = task.policy, task.env
-    if isinstance(policy, LinearSoftmax) or (isinstance(policy, MLP) and policy.discrete):
+    if isinstance(policy, LinearSoftmax | MLP) and policy.discrete:
         return spaces.Discrete(int(policy.n_actions))
-    if not isinstance(policy, LinearGaussian | MLP):
+    if isinstance(policy, Squashed):
+        low, high = np.asarray(policy.low), np.asarray(policy.high)
+        return spaces.Box(low.astype(np.float32), high.astype(np.float32), low.shape, np.float32)
+    if not isinstance(policy, LinearGaussian | MLP | Residual):
         raise ConfigError(
             f"task {task.name!r}: to_gymnasium knows the action space of linear and MLP "
             f"policies (softmax: Discrete, Gaussian: Box), not of {type(policy).__name__}"

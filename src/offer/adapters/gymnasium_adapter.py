@@ -65,7 +65,7 @@ from offer.core.rollout import Trajectory, episode_noise
 from offer.core.task import HostEnvironment, Task, first_line
 from offer.envvars import Product
 from offer.features import Raw, TileCoding
-from offer.policies import MLP
+from offer.policies import MLP, Policy
 
 
 class Step(NamedTuple):
@@ -140,6 +140,13 @@ class GymnasiumEnv(HostEnvironment):
     def observation_length(self) -> int:
         """The observation's length, with the observed variables' joint index if any."""
         return int(self.obs_size) + (1 if self.observe else 0)
+
+    def action_bounds(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """A Box action space's bounds, flattened (unbounded for a discrete space)."""
+        if hasattr(self.action_space, "n"):
+            return np.full(n, -np.inf), np.full(n, np.inf)
+        low = np.asarray(self.action_space.low, float).reshape(-1)
+        return low, np.asarray(self.action_space.high, float).reshape(-1)
 
     # --- the sub-environments ----------------------------------------------------------------
 
@@ -252,6 +259,16 @@ class GymnasiumEnv(HostEnvironment):
         self._cache[key] = fns
         return fns
 
+    def _env_action(self, policy: Any) -> Callable | None:
+        """The jitted map from a batch's stored actions to the environment's (``Policy.
+        env_action``), or None where it is the identity (every policy but a squashed one)."""
+        if type(policy).env_action is Policy.env_action:
+            return None
+        key = ("env_action", policy)
+        if key not in self._cache:
+            self._cache[key] = jax.jit(jax.vmap(policy.env_action))
+        return self._cache[key]
+
     # --- the rollout ---------------------------------------------------------------------------
 
     def rollout_batch(
@@ -274,6 +291,7 @@ class GymnasiumEnv(HostEnvironment):
                 f"{keys.shape}, {z.shape}, {owner.shape}"
             )
         start, step, plan = self._compiled(task.features, task.policy)
+        to_env = self._env_action(task.policy)
         layout = tuple((x.shape[1:], str(x.dtype)) for x in jax.tree.leaves(theta))
         shapes = ("plan", batch, z.shape[1], jax.tree.structure(theta), layout, id(start))
         if shapes not in self._cache:
@@ -307,6 +325,8 @@ class GymnasiumEnv(HostEnvironment):
                 action = action.reshape(batch)
                 actions = (action + offset if offset else action).tolist()
             else:
+                if to_env is not None:  # a squashed policy: the stored u, the env gets a
+                    action = np.asarray(to_env(action.reshape(batch, -1)))
                 actions = action.reshape(batch, *a_shape).astype(self.action_space.dtype)
             full = alive.size == batch
             live = everyone if full else alive.tolist()

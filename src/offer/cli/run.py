@@ -25,6 +25,7 @@ from offer.core.task import Task
 from offer.experiment.run import CHECKPOINT_EVERY, RECORD, RUNS, train_and_save
 from offer.tasks.loading import load_task, make
 from offer.tasks.mlp import MLP_FIELDS, mlp_fields, with_mlp, with_policy
+from offer.tasks.presets import PRESETS, with_preset
 
 DEMO = {
     "task": "mountain-car-unaliased",
@@ -63,6 +64,7 @@ def _configs(task: Task, args: argparse.Namespace, record: dict[str, Any]) -> li
     configs = []
     for algo in algos:
         base = task.defaults.replace(**recorded.get(algo, {}))
+        base = with_preset(args.preset or "faithful", task, base)[1]
         configs.append(base.replace(**changes, algo=algo))
         if configs[-1].primary == "newton":  # does Newton's curvature fit the policy?
             resolve_curvature(configs[-1].curvature, task.policy)
@@ -118,6 +120,7 @@ def _with_policy_args(task: Task, args: argparse.Namespace, record: dict[str, An
 RUN_DEFINING = (
     "config",
     "policy",
+    "preset",
     "algo",
     "runs",
     "episodes",
@@ -229,7 +232,7 @@ def _cmd_run(args: argparse.Namespace) -> None:
     if spec is None:
         raise UsageError("offer run needs a task (or --config FILE naming one)")
     task = _task_from_args(spec, _recorded_p(record) + args.p)
-    task = _with_policy_args(task, args, record)
+    task = with_preset(args.preset or "faithful", _with_policy_args(task, args, record))[0]
     configs = _configs(task, args, record)
     try:
         runs = args.runs if args.runs is not None else int(record.get("runs", RUNS))
@@ -288,6 +291,13 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
         default=None,
         help="linear: the task's own (default); mlp: a network on the raw observations, its "
         f"fields set with --set ({', '.join(MLP_FIELDS)}), e.g. --set hidden=64,64",
+    )
+    run.add_argument(
+        "--preset",
+        choices=PRESETS,
+        default=None,
+        help="faithful: the paper's algorithm (the default); robust: bounded weights and steps, "
+        "actions squashed into their bounds (docs/design.md s.11); --set overrides either",
     )
     run.add_argument("--runs", type=int, default=None, help=f"runs per algorithm (default {RUNS})")
     run.add_argument("--episodes", type=int, default=None, help="training episodes per run")

@@ -13,6 +13,7 @@ ALPHA_SCHEDULES = ("constant", "robbins-monro")
 CRITICS = ("reinforce", "ac")
 PRIMARIES = ("newton", "adam")
 CURVATURES = ("auto", "hessian", "fisher")
+ROBUST = {"defensive": 0.1, "trust_ratio": 3.0}  # Config.robust's levers (docs/design.md s.11)
 
 
 class ConfigError(InputError):
@@ -53,7 +54,7 @@ class Config:
     proposal_b2: float = 0.999
     proposal_init: float = 0.5
     q_min: float = 1e-3
-    max_step: float = 0.0  # a bound on the primary step's global norm (a trust region); 0: none
+    trust_ratio: float = 0.0  # the primary step's norm <= this x its running scale; 0: no bound
     defensive: float = 0.0  # lam of the defensive mixture lam p + (1 - lam) f_psi; 0: the paper
     eval_every: int = 250
     eval_episodes: int = 10
@@ -105,8 +106,11 @@ class Config:
         for name in ("proposal_b1", "proposal_b2"):
             if not 0.0 <= getattr(self, name) < 1.0:
                 raise ConfigError(f"{name} must be in [0, 1), got {getattr(self, name)}")
-        if not self.max_step >= 0.0:
-            raise ConfigError(f"max_step must be >= 0 (0: no bound), got {self.max_step}")
+        if not (self.trust_ratio == 0.0 or self.trust_ratio >= 1.0):
+            raise ConfigError(
+                f"trust_ratio must be 0 (no bound) or >= 1 (a multiple of the steps' running "
+                f"scale), got {self.trust_ratio}"
+            )
         if not 0.0 <= self.defensive < 1.0:
             raise ConfigError(
                 f"defensive must be in [0, 1) (the share of episodes drawn from p), got "
@@ -120,6 +124,11 @@ class Config:
                 f"[{self.q_min}, {1 - self.q_min}], got {self.proposal_init}"
             )
         return self
+
+    def robust(self) -> Config:
+        """A copy with the robust levers on (``ROBUST``: the defensive mixture and the trust
+        region; docs/design.md s.11), the rest unchanged."""
+        return self.replace(**ROBUST)
 
     def to_dict(self) -> dict[str, Any]:
         """The fields as a plain dict (for config.json)."""

@@ -111,32 +111,77 @@ class Primary:
     step: Callable[[Any, Params, Params | None], tuple[Any, Params]]
 
 
-def bound_step(step: Params, max_step: float) -> Params:
-    """A trust region on the primary step: scaled down to global norm ``max_step`` where it is
-    longer (its direction kept); unchanged for ``max_step = 0`` (the paper)."""
-    if max_step == 0.0:
-        return step
-    clip = optax.clip_by_global_norm(max_step)
-    return clip.update(step, clip.init(step))[0]
+TRUST_WINDOW = 100  # steps over which the trust region's reference scale is averaged
+
+
+class TrustState(NamedTuple):
+    """The trust region's reference: the running mean of log |step| over the (bounded) steps
+    taken, an average of the first TRUST_WINDOW and an exponential one after them."""
+
+    log_norm: jax.Array
+    n: jax.Array
+
+
+def trust_init() -> TrustState:
+    """No step taken yet: no reference, so the first step is not bounded."""
+    return TrustState(jnp.zeros((), jnp.float32), jnp.zeros((), jnp.int32))
+
+
+def bound_step(state: TrustState, step: Params, ratio: float) -> tuple[TrustState, Params]:
+    """A trust region on the primary step: scaled down to global norm ``ratio`` x the
+    geometric mean of the past bounded steps' norms where it is longer (its direction kept).
+
+    The reference is in the step's own units, so one ``ratio`` fits every task; a bounded step
+    enters it at its bounded norm, so a huge step moves it by at most log(ratio) / window.
+    """
+    norm = optax.tree.norm(step)
+    limit = jnp.where(state.n > 0, ratio * jnp.exp(state.log_norm), jnp.inf)
+    scale = jnp.where(norm > limit, limit / jnp.where(norm > 0, norm, 1.0), 1.0)
+    moved = norm > 0
+    n = state.n + moved.astype(jnp.int32)
+    log_bounded = jnp.log(jnp.where(moved, norm * scale, 1.0))
+    share = 1.0 / jnp.minimum(jnp.maximum(n, 1), TRUST_WINDOW).astype(jnp.float32)
+    log_norm = jnp.where(
+        moved, state.log_norm + share * (log_bounded - state.log_norm), state.log_norm
+    )
+    return TrustState(log_norm, n), jax.tree.map(lambda x: x * scale.astype(x.dtype), step)
+
+
+def bounded(primary: Primary, ratio: float) -> Primary:
+    """``primary`` with its steps bounded by the trust region (``bound_step``); itself for
+    ``ratio = 0`` (the paper's step, and its state unchanged)."""
+    if ratio == 0.0:
+        return primary
+
+    def init(theta: Params) -> tuple[Any, TrustState]:
+        return primary.init(theta), trust_init()
+
+    def step(state: tuple[Any, TrustState], g: Params, h: Params | None):
+        inner, trust = state
+        inner, d_theta = primary.step(inner, g, h)
+        trust, d_theta = bound_step(trust, d_theta, ratio)
+        return (inner, trust), d_theta
+
+    return Primary(primary.curvature, init, step)
 
 
 def make_primary(config: Config, policy: Policy) -> Primary:
     """``config.primary``'s rule: the diagonal Newton step of Alg. 4, or Adam (ascent), each
-    bounded by ``config.max_step``."""
+    bounded by the trust region of ``config.trust_ratio``."""
     if config.primary == "adam":
         adam = optax.adam(config.adam_lr)
 
         def adam_step(state: Any, g: Params, h: None) -> tuple[Any, Params]:
             updates, state = adam.update(jax.tree.map(jnp.negative, g), state)
-            return state, bound_step(updates, config.max_step)
+            return state, updates
 
-        return Primary(None, adam.init, adam_step)
+        return bounded(Primary(None, adam.init, adam_step), config.trust_ratio)
 
     def newton_step(state: PrimaryState, g: Params, h: Params) -> tuple[PrimaryState, Params]:
         alpha_i = step_size(
             config.alpha, config.alpha_schedule, config.alpha_tau, config.alpha_power, state.i + 1
         )
-        state, step = diag_newton_step(state, g, h, alpha_i, config.damping)
-        return state, bound_step(step, config.max_step)
+        return diag_newton_step(state, g, h, alpha_i, config.damping)
 
-    return Primary(resolve_curvature(config.curvature, policy), init_primary, newton_step)
+    curvature = resolve_curvature(config.curvature, policy)
+    return bounded(Primary(curvature, init_primary, newton_step), config.trust_ratio)

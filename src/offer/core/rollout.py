@@ -67,7 +67,8 @@ def rollout_batch(
         params = jax.tree.map(lambda x: x[owner_b], theta)
         action, dist = policy.act(params, idx, val, noise_t)
         alive = ~state.done & (t < horizon)
-        new, penalty, _ = env.step(jax.random.fold_in(key_env_b, t), state, action)
+        key_t = jax.random.fold_in(key_env_b, t)
+        new, penalty, _ = env.step(key_t, state, policy.env_action(action))
         new = jax.tree.map(lambda a, b: jnp.where(alive, a, b), new, state)
         record = (idx, val, action, dist, jnp.where(alive, penalty, 0.0), alive.astype(jnp.float32))
         return new, record

@@ -34,6 +34,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from offer.core.task import Environment
 from offer.errors import InputError
 
 # XCell Tempest coefficients, in the reference's parameter order
@@ -223,12 +224,16 @@ def out_of_bounds(state: HelicopterState) -> jax.Array:
 
 
 @dataclass(frozen=True)
-class Helicopter:
+class Helicopter(Environment):
     """The hovering task: z's first 2 (2008) or 8 (2009) entries are the wind parameters, and
     with a ``gust`` the next one is its flag."""
 
     params: HelicopterParams = HelicopterParams()
     gust: Gust | None = None
+
+    def action_bounds(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """[-1, 1]: ``integrate`` clips the four controls there."""
+        return np.full(n, -1.0), np.full(n, 1.0)
 
     @property
     def max_steps(self) -> int:

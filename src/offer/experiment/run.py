@@ -95,7 +95,8 @@ def warn_if_degenerate(task: Task, curves: Curves) -> None:
             f"{low.size} run(s): ESS / n fell below {ESS_WARNING:g} (the median run's lowest "
             f"{np.median(low):.2g}, the lowest {low.min():.2g}, "
             f"largest weight {np.nanmax(curves.max_w):.3g}), so a few episodes carry the whole "
-            "gradient; a defensive mixture bounds every weight by 1/lambda: --set defensive=0.1",
+            "gradient; the robust preset bounds every weight and every step: offer run TASK "
+            "--preset robust (in Python: offer.robust(task) or config.robust())",
             stacklevel=3,
         )
 

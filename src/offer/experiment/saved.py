@@ -58,16 +58,19 @@ class SavedPolicy:
         return _act(self, jnp.asarray(obs, jnp.float32), key)
 
     def dist(self, obs: jax.Array) -> jax.Array:
-        """pi(.|obs): action probabilities (softmax) or the mean action (Gaussian)."""
+        """pi(.|obs): action probabilities (softmax) or the mean action (Gaussian; squashed
+        into the bounds for a squashed policy)."""
         idx, val = self.task.features(jnp.asarray(obs, jnp.float32))
         noise = self.task.policy.noise(jax.random.PRNGKey(0), 1)[0]
-        return self.task.policy.act(self.theta, idx, val, noise)[1]
+        dist = self.task.policy.act(self.theta, idx, val, noise)[1]
+        return dist if self.task.policy.discrete else self.task.policy.env_action(dist)
 
 
 def _act(policy: SavedPolicy, obs: jax.Array, key: jax.Array) -> jax.Array:
     idx, val = policy.task.features(obs)
     noise = policy.task.policy.noise(key, 1)[0]
-    return policy.task.policy.act(policy.theta, idx, val, noise)[0]
+    pi = policy.task.policy
+    return pi.env_action(pi.act(policy.theta, idx, val, noise)[0])
 
 
 @dataclass(frozen=True, eq=False)

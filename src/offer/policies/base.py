@@ -42,12 +42,14 @@ class Policy:
 
     ``dim`` is the number of features it reads (the features' ``dim``), ``n_actions`` the
     number of discrete actions or of continuous action dimensions. ``exact_hessian`` says
-    whether ``hessian`` exists (``curvature="hessian"``).
+    whether ``hessian`` exists (``curvature="hessian"``), ``discrete`` whether the actions are
+    discrete.
     """
 
     dim: int
     n_actions: int
     exact_hessian: ClassVar[bool] = False
+    discrete: ClassVar[bool] = False  # True for a policy with discrete actions
 
     def init(self, key: jax.Array) -> Params:
         """The initial parameters."""
@@ -65,6 +67,11 @@ class Policy:
     def log_prob(self, params: Params, idx: jax.Array, val: jax.Array, action: jax.Array):
         """log pi(a|s)."""
         raise NotImplementedError
+
+    def env_action(self, action: jax.Array) -> jax.Array:
+        """What the environment receives for a stored action: the action itself, by default
+        (``Squashed`` maps its Gaussian sample into the bounds)."""
+        return action
 
     def score(self, params: Params, traj: Any, coef: jax.Array) -> Params:
         """sum_t coef_t grad log pi(a_t|s_t) (Alg. 4 line 7 with coef_t = gamma^t u_t)."""

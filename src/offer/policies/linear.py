@@ -78,6 +78,7 @@ class LinearSoftmax(LinearPolicy):
     """pi(a|s) = softmax_a(phi(s)^T theta) over ``n_actions`` discrete actions."""
 
     actions: ClassVar[str] = "softmax"
+    discrete: ClassVar[bool] = True
     dim: int
     n_actions: int
 

@@ -164,9 +164,13 @@ class MLP(Policy):
             return jax.random.uniform(key, (steps,))
         return jax.random.normal(key, (steps, self.actions.n))
 
+    def output(self, params: Params, idx: jax.Array, val: jax.Array) -> jax.Array:
+        """The network's output at a state: the softmax's logits or the Gaussian's mean."""
+        return self.network.apply({"params": params["net"]}, self.inputs(params, idx, val))
+
     def act(self, params: Params, idx: jax.Array, val: jax.Array, noise: jax.Array):
         """a ~ pi(.|s) given the step's noise; returns a and pi(.|s) (or the mean)."""
-        out = self.network.apply({"params": params["net"]}, self.inputs(params, idx, val))
+        out = self.output(params, idx, val)
         if self.discrete:
             pi = jax.nn.softmax(out)
             return categorical_from_uniform(pi, noise), pi
@@ -184,7 +188,7 @@ class MLP(Policy):
 
     def log_prob(self, params: Params, idx: jax.Array, val: jax.Array, action: jax.Array):
         """log pi(a|s)."""
-        out = self.network.apply({"params": params["net"]}, self.inputs(params, idx, val))
+        out = self.output(params, idx, val)
         return self._log_prob_out(out, action, None if self.discrete else self.log_std(params))
 
     def fisher(self, params: Params, traj: Any, coef: jax.Array) -> Params:

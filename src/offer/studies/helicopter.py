@@ -70,7 +70,7 @@ def trace_episode(task: Task, theta: Any, z: jax.Array, key: jax.Array) -> dict[
     def body(state, t):
         idx, val = features(env.observation(state))
         _, mean = policy.act(theta, idx, val, zero_noise)
-        new, _, _ = env.step(jax.random.fold_in(key, t), state, mean)
+        new, _, _ = env.step(jax.random.fold_in(key, t), state, policy.env_action(mean))
         tau = 0.1 * (t + 1).astype(new.gust.dtype)  # the time of the state plotted
         gust = jnp.linalg.norm(gust_at(new.gust, duration, tau))
         return new, (new.position, euler_degrees(new.quat), gust)

@@ -15,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
+from offer.core.config import ROBUST
 from offer.core.task import Task
 from offer.core.train import Curves
 from offer.envvars import Bernoulli
@@ -23,9 +24,11 @@ from offer.experiment.provenance import machine
 from offer.experiment.results import ResultsExistError
 from offer.experiment.run import RUNS, train_and_save
 from offer.experiment.stats import fmt, fmt_finite, mean_se
+from offer.policies import Squashed
 from offer.studies.forgetting import forgetting_table
 from offer.studies.helicopter import study_of_curves
 from offer.tasks.loading import make
+from offer.tasks.presets import robust
 
 
 @dataclass(frozen=True)
@@ -459,6 +462,30 @@ def _summary_rows(task: Task, c: dict[str, Curves]) -> list[str]:
     return rows[:-1]
 
 
+def _robust_rows(
+    task: Task, faithful: dict[str, Curves], c: dict[str, Curves], seconds: float
+) -> list[str]:
+    """Beyond the paper: the robust preset's final points (``--preset robust``, the same runs
+    and budget) and each algorithm's difference from its faithful final penalty."""
+    diffs = []
+    for algo, curves in c.items():
+        (mr, sr), (mf, sf) = _final(curves.penalty), _final(faithful[algo].penalty)
+        se = float(np.hypot(sr, sf))
+        diffs.append(
+            f"{algo} {mr - mf:+,.4g}" + (f" ({(mr - mf) / se:+.1f} s.e.)" if se > 0 else "")
+        )
+    return [
+        "**Beyond the paper: the robust preset** (`--preset robust`: "
+        f"{', '.join(f'{k} {v:g}' for k, v in ROBUST.items())}"
+        f"{', actions squashed into their bounds' if isinstance(task.policy, Squashed) else ''};"
+        f" docs/design.md s.11), the same runs and budget, {seconds:.0f} s. Robust minus "
+        f"faithful final penalty: {'; '.join(diffs)}.",
+        "",
+        *_summary_rows(task, c),
+        "",
+    ]
+
+
 def _verdict(holds: bool | None) -> str:
     """A claim test's verdict in the report's table ('—': no verdict)."""
     return "—" if holds is None else "yes" if holds else "**no**"
@@ -556,10 +583,23 @@ def reproduce(
         lines += _fixed_point(task, curves)
         if panel.extras is not None:
             lines += panel.extras(task, curves, panel_dir)
+        robust_task, robust_base = robust(task, base)
+        robust_dir = panel_dir / "robust"
+        robust_curves, robust_timings = train_and_save(
+            robust_task,
+            [robust_base.replace(algo=a) for a in ("offer", "pg")],
+            runs,
+            seed,
+            robust_dir,
+            progress=progress_factory,
+            label=f"{panel.letter}) robust ",
+        )
+        lines += _robust_rows(robust_task, curves, robust_curves, sum(robust_timings.values()))
         if lean:
-            for bulky in (CHECKPOINTS, PARAMS, "figure.png"):
-                path = panel_dir / bulky
-                shutil.rmtree(path) if path.is_dir() else path.unlink(missing_ok=True)
+            for folder in (panel_dir, robust_dir):
+                for bulky in (CHECKPOINTS, PARAMS, "figure.png"):
+                    path = folder / bulky
+                    shutil.rmtree(path) if path.is_dir() else path.unlink(missing_ok=True)
     m = machine()
     lines.append(
         f"Total wall time: {time.perf_counter() - total_start:.0f} s on {m['cpu']} "

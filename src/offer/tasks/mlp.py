@@ -1,4 +1,7 @@
-"""A task with an MLP policy on its raw observations in place of its own (``with_mlp``)."""
+"""A task with another policy in place of its own: an MLP on its raw observations
+(``with_mlp``), a residual network on its linear controller (``with_residual``), its Gaussian's
+actions squashed into the environment's bounds (``with_squashed``); and the policy a record
+describes (``with_policy``)."""
 
 from __future__ import annotations
 
@@ -9,7 +12,15 @@ import numpy as np
 
 from offer.core.task import Task, TaskError, observation_size
 from offer.features import Raw
-from offer.policies import MLP, Discrete, Gaussian, LinearGaussian, LinearSoftmax
+from offer.policies import (
+    MLP,
+    Discrete,
+    Gaussian,
+    LinearGaussian,
+    LinearSoftmax,
+    Residual,
+    Squashed,
+)
 
 MLP_DEFAULTS = {"hidden": (64, 64), "activation": "tanh", "normalize": True, "use_bias": True}
 MLP_FIELDS = (*MLP_DEFAULTS, "log_std", "learn_std")  # with_mlp's arguments after the task
@@ -28,7 +39,7 @@ def with_mlp(
     policy: a softmax over the same actions, or a Gaussian over the same action dimensions
     whose log-std defaults to that of the task's Gaussian (its sigma's log, else -0.5)."""
     old, where = task.policy, f"task {task.name!r}"
-    if isinstance(old, LinearSoftmax) or (isinstance(old, MLP) and old.discrete):
+    if isinstance(old, LinearSoftmax | MLP) and old.discrete:
         if log_std is not None or learn_std:
             raise TaskError(f"{where}: log_std and learn_std are for continuous actions only")
         actions: Discrete | Gaussian = Discrete(old.n_actions)
@@ -55,17 +66,78 @@ def with_mlp(
     )
 
 
+RESIDUAL_HIDDEN = (32, 32)
+
+
+def with_residual(task: Task, hidden: tuple[int, ...] = RESIDUAL_HIDDEN) -> Task:
+    """The task with its linear Gaussian controller plus a residual MLP (``hidden`` layers, tanh,
+    normalised inputs) on the same features, whose output starts at zero."""
+    old = task.policy
+    if not isinstance(old, LinearGaussian):
+        raise TaskError(
+            f"task {task.name!r}: a residual network is added to a linear Gaussian policy, not "
+            f"to a {type(old).__name__}"
+        )
+    network = MLP(old.dim, Gaussian(old.n_actions, float(np.log(old.sigma))), tuple(hidden))
+    shape = "x".join(map(str, network.hidden)) or "no hidden layer"
+    return replace(
+        task,
+        policy=Residual(old, network),
+        description=f"{task.description} [policy: linear + residual MLP {shape}]",
+    )
+
+
+def with_squashed(task: Task) -> Task:
+    """The task with its Gaussian's actions squashed by tanh into the environment's
+    ``action_bounds`` (``policies.Squashed``); the task itself if they are squashed already."""
+    old, where = task.policy, f"task {task.name!r}"
+    if isinstance(old, Squashed):
+        return task
+    if old.discrete:
+        raise TaskError(f"{where}: squashing is for continuous actions; this policy's are discrete")
+    bounds = getattr(task.env, "action_bounds", None)
+    low, high = bounds(old.n_actions) if bounds else (None, None)
+    if low is None or not (np.all(np.isfinite(low)) and np.all(np.isfinite(high))):
+        raise TaskError(
+            f"{where}: squashing needs finite action bounds, and the environment gives none "
+            f"(define action_bounds(n), as offer.Environment does)"
+        )
+    return replace(
+        task,
+        policy=Squashed(old, tuple(low), tuple(high)),
+        description=f"{task.description} [actions squashed into their bounds]",
+    )
+
+
+def can_squash(task: Task) -> bool:
+    """Whether ``with_squashed`` applies: continuous actions and finite bounds."""
+    try:
+        with_squashed(task)
+    except TaskError:
+        return False
+    return True
+
+
 def with_policy(task: Task, spec: dict[str, Any]) -> Task:
     """The task with the policy a record describes (``Policy.describe()``), e.g. an MLP put in
     place by ``offer run --policy mlp``; the task itself when its policy is that one."""
     if task.policy.describe() == spec:
         return task
-    if not isinstance(spec, dict) or spec.get("kind") != "mlp":
+    kind = spec.get("kind") if isinstance(spec, dict) else None
+    if kind == "mlp":
+        return with_mlp(task, **mlp_fields(spec))
+    if kind == "squashed":
+        rebuilt = with_squashed(with_policy(task, spec.get("policy")))
+    elif kind == "residual" and isinstance(spec.get("network"), dict):
+        rebuilt = with_residual(task, tuple(spec["network"].get("hidden", RESIDUAL_HIDDEN)))
+    else:
+        rebuilt = task
+    if rebuilt.policy.describe() != spec:
         raise TaskError(
             f"task {task.name!r} now has the policy {task.policy.describe()}, not the recorded "
             f"{spec}"
         )
-    return with_mlp(task, **mlp_fields(spec))
+    return rebuilt
 
 
 def mlp_fields(spec: dict[str, Any]) -> dict[str, Any]:
