@@ -12,6 +12,10 @@ normalisation; curvature "auto", i.e. the Fisher form) is timed at 48 and 256 ru
 Adam in place of Newton at 48 runs; each MLP row runs in a fresh subprocess, so that its
 ``peak_rss_mib`` is that row's alone.
 
+The robust preset (``bench_robust``: the defensive mixture's sampling, the weight diagnostics,
+the trust region, squashed actions where a task has them) is timed at 48 runs on mountain car and
+on the helicopter, next to the faithful rows.
+
 The helicopter row (``bench_helicopter``) trains ``helicopter-gust`` at its defaults (48 runs)
 and flies the bare simulator with the baseline controller, to show what the learner adds.
 
@@ -47,6 +51,7 @@ from offer.experiment.provenance import machine, peak_rss_mib
 from offer.studies import reference
 from offer.tasks.loading import make
 from offer.tasks.mlp import with_mlp
+from offer.tasks.presets import robust
 
 RUNS = (1, 8, 48, 256)
 TASK = "mountain-car-unaliased"
@@ -57,6 +62,7 @@ MLP_HIDDEN = (64, 64)
 MLP_RUNS = (48, 256)  # Newton (Fisher curvature)
 MLP_ADAM_RUNS = (48,)  # Adam: the MLP's cost without curvature
 HELICOPTER_RUNS = 48
+ROBUST_RUNS = 48  # the robust preset's row (and the helicopter's) at this many runs
 
 
 def policy_label(task: Task) -> str:
@@ -172,14 +178,24 @@ def bench_mlp_isolated(
     return bench_mlp_row(spec)
 
 
+def bench_robust(task: Task, config: Config, runs: int) -> dict[str, Any]:
+    """``bench_offer`` with the robust preset (mixture sampling, diagnostics, trust region,
+    squashed actions where the task has them), and its rate against the faithful row's."""
+    row = bench_offer(*robust(task, config), runs)
+    row["preset"] = "robust"
+    return row
+
+
 def bench_helicopter(runs: int = HELICOPTER_RUNS, episodes: int = 50) -> dict[str, Any]:
     """``helicopter-gust``: full OFFER training of ``runs`` runs (its defaults, 600-step
-    episodes), and the bare simulator flying ``runs`` episodes with the baseline controller."""
+    episodes), faithful and robust, and the bare simulator flying ``runs`` episodes with the
+    baseline controller."""
     from offer.envs.helicopter import baseline_controller
 
     task = make("helicopter-gust")
     config = task.defaults.replace(episodes=episodes, eval_every=episodes)
     row = bench_offer(task, config, runs)
+    row["robust_env_steps_per_s"] = bench_robust(task, config, runs)["env_steps_per_s"]
     env = task.env
     z = jax.numpy.zeros((runs, task.envvars.size))
 
@@ -383,17 +399,22 @@ def run_benchmark(
     mlp_runs: tuple[int, ...] = MLP_RUNS,
     mlp_adam_runs: tuple[int, ...] = MLP_ADAM_RUNS,
     helicopter_runs: int = HELICOPTER_RUNS,
+    robust_runs: int = ROBUST_RUNS,
 ) -> dict[str, Any]:
     """The whole benchmark: OFFER (linear policy) at each runs value, the MLP policy (Newton at
     ``mlp_runs``, Adam at ``mlp_adam_runs``, each row in a fresh process), both peers, then the
     Gymnasium adapter against raw Gymnasium (``bench_host``; no rows if ``host_batches`` is
-    empty) and the helicopter (``bench_helicopter``; none if ``helicopter_runs`` is 0)."""
+    empty) and the helicopter (``bench_helicopter``; none if ``helicopter_runs`` is 0); the
+    robust preset at ``robust_runs`` when that is one of ``runs``."""
     task = make(TASK)
     config = Config(episodes=episodes, eval_every=min(episodes, Config().eval_every)).validated()
     rows = []
     for r in runs:
         rows.append(bench_offer(task, config, r))
         log(f"  runs {r:>4}: {rows[-1]['env_steps_per_s']:.3g} steps/s")
+    if robust_runs in runs:
+        rows.append(bench_robust(task, config, robust_runs))
+        log(f"  robust runs {robust_runs}: {rows[-1]['env_steps_per_s']:.3g} steps/s")
     mlp_rows = []
     for primary, mlp_r in [("newton", r) for r in mlp_runs] + [("adam", r) for r in mlp_adam_runs]:
         mlp_rows.append(bench_mlp_isolated(config.replace(primary=primary), mlp_r, log=log))
@@ -419,7 +440,7 @@ def run_benchmark(
             f"  gymnasium adapter B={row['batch']}: {row['adapter_steps_per_s']:.3g} steps/s "
             f"(raw {row['raw_steps_per_s']:.3g})"
         )
-    ref = next((row for row in rows if row["runs"] == 48), rows[-1])
+    ref = next((row for row in rows if row["runs"] == 48 and "preset" not in row), rows[0])
     ratios = {"vs_numpy": ref["env_steps_per_s"] / numpy_peer["env_steps_per_s"]}
     if gym_peer["env_steps_per_s"]:
         ratios["vs_gymnasium"] = ref["env_steps_per_s"] / gym_peer["env_steps_per_s"]
@@ -459,8 +480,9 @@ def format_table(result: dict[str, Any]) -> str:
         xla = row.get("xla_mib")
         own = row.get("rss_scope") == "own process"
         cumulative |= not own
+        policy = row.get("policy", "linear") + (" (robust)" if row.get("preset") else "")
         lines.append(
-            f"| {row.get('policy', 'linear')} | {primary} | {row['runs']} | "
+            f"| {policy} | {primary} | {row['runs']} | "
             f"{row['env_steps_per_s']:,.0f} | "
             f"{row['s_per_1000_episodes_per_run']:.2f} | {row['compile_s']:.1f} | "
             f"{row['eval_share']:.1%} | {'n/a' if xla is None else f'{xla:,.1f}'} | "
@@ -513,7 +535,13 @@ def format_table(result: dict[str, Any]) -> str:
             f"per run, {heli['runs']} runs): {heli['env_steps_per_s']:,.0f} used env steps/s "
             f"in training ({heli['s_per_1000_episodes_per_run']:.1f} s per 1,000 episodes per "
             f"run); the bare simulator with the baseline controller, {heli['runs']} episodes "
-            f"vmapped: {heli['simulator_steps_per_s']:,.0f} steps/s",
+            f"vmapped: {heli['simulator_steps_per_s']:,.0f} steps/s"
+            + (
+                f"; the robust preset: {heli['robust_env_steps_per_s']:,.0f} used env steps/s "
+                f"({heli['robust_env_steps_per_s'] / heli['env_steps_per_s']:.1%} of faithful)"
+                if "robust_env_steps_per_s" in heli
+                else ""
+            ),
         ]
     gx = result.get("gymnax_adapter", {})
     if "note" in gx:

@@ -1,0 +1,27 @@
+"""``offer bench`` at a tiny budget: the rows it promises exist and its table prints them."""
+
+import pytest
+
+from offer.studies.bench import format_table, run_benchmark
+
+
+@pytest.mark.slow
+def test_the_benchmark_has_a_robust_row_next_to_the_faithful_one():
+    result = run_benchmark(
+        runs=(2,),
+        episodes=10,
+        numpy_seconds=0.5,
+        gym_steps=1000,
+        log=lambda m: None,
+        host_batches=(),
+        mlp_runs=(),
+        mlp_adam_runs=(),
+        helicopter_runs=0,
+        robust_runs=2,
+    )
+    faithful, robust = result["offer"]
+    assert "preset" not in faithful and robust["preset"] == "robust"
+    assert robust["runs"] == faithful["runs"] == 2 and robust["env_steps"] > 0
+    table = format_table(result)
+    assert "| linear | newton (hessian) | 2 |" in table
+    assert "| linear (robust) | newton (hessian) | 2 |" in table
