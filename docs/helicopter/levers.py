@@ -28,6 +28,8 @@ ROWS = {  # name: (algo, config changes, policy)
     "pg-trust-squashed": ("pg", BOUND, "squashed"),
     "offer-defensive-trust-residual": ("offer", BOTH, "residual"),
     "pg-trust-residual": ("pg", BOUND, "residual"),
+    "offer-defensive-trust-alpha-0.01": ("offer", {**BOTH, "alpha": 0.01}, "linear"),
+    "pg-trust-alpha-0.01": ("pg", {**BOUND, "alpha": 0.01}, "linear"),
 }
 POLICIES = {"linear": lambda t: t, "squashed": with_squashed, "residual": with_residual}
 START = 2792  # the baseline controller's expected cost (docs/helicopter/README.md)

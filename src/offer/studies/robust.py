@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 
 from offer.core.task import Task
-from offer.core.train import train
+from offer.core.train import Curves, train
 from offer.experiment.stats import fmt, mean_se
 from offer.studies.forgetting import safety_events
 from offer.studies.reproduce import arm_safe_line
@@ -34,25 +34,30 @@ def compare(task: Task, runs: int, seed: int = 0, episodes: int | None = None) -
         for algo in ALGOS:
             start = time.perf_counter()
             curves = train(preset_task, base.replace(algo=algo), runs=runs, seed=seed)
-            row: dict[str, Any] = {
-                "task": task.name,
-                "preset": preset,
-                "algo": algo,
-                "runs": runs,
-                "episodes": base.episodes,
-                "penalty": curves.penalty[:, -1].tolist(),
-                "strata": curves.penalty_strata[:, -1].tolist(),
-                "strata_names": list(task.envvars.stratum_names()),
-                "ess_final": curves.ess_fraction[:, -1].tolist(),
-                "seconds": round(time.perf_counter() - start, 1),
-            }
-            if task.name.startswith("robot-arm") and task.envvars.n_strata == 2:
-                line = arm_safe_line(task)
-                events = [safety_events(c, line) for c in curves.penalty_strata[:, :, 1]]
-                row["lost"] = sum(e.lost is not None for e in events)
-                row["safe_at_end"] = int(np.sum(curves.penalty_strata[:, -1, 1] < line))
-            rows.append(row)
+            rows.append(row_of(task, preset, curves, time.perf_counter() - start))
     return rows
+
+
+def row_of(task: Task, preset: str, curves: Curves, seconds: float | None = None) -> dict:
+    """One row of ``compare``: an algorithm's final values per run under a preset."""
+    row: dict[str, Any] = {
+        "task": task.name,
+        "preset": preset,
+        "algo": curves.algo,
+        "runs": int(curves.penalty.shape[0]),
+        "episodes": int(curves.episode[-1]),
+        "penalty": curves.penalty[:, -1].tolist(),
+        "strata": curves.penalty_strata[:, -1].tolist(),
+        "strata_names": list(task.envvars.stratum_names()),
+        "ess_final": curves.ess_fraction[:, -1].tolist(),
+        "seconds": None if seconds is None else round(seconds, 1),
+    }
+    if task.name.startswith("robot-arm") and task.envvars.n_strata == 2:
+        line = arm_safe_line(task)
+        events = [safety_events(c, line) for c in curves.penalty_strata[:, :, 1]]
+        row["lost"] = sum(e.lost is not None for e in events)
+        row["safe_at_end"] = int(np.sum(curves.penalty_strata[:, -1, 1] < line))
+    return row
 
 
 def table(rows: list[dict]) -> str:
