@@ -185,3 +185,25 @@ def test_robust_table(tmp_path):
     saved.write_text(out)
     printed = run_script(DOCS / "robust/table.py", "--table", str(saved))
     assert printed.count("| robot-arm |") == 6 and "s.e.)" in printed
+
+
+@pytest.mark.slow
+def test_robust_rows_from_a_report(tmp_path, monkeypatch):
+    """``docs/robust/table.py --from-report``: each panel's faithful and robust rows, read back
+    from an ``offer reproduce`` report (a tiny one, panel a), with the final penalties it saved."""
+    from offer.experiment.results import curves_of_results
+    from offer.studies import reproduce as study
+
+    tiny = {"runs": 2, "episodes": 20, "eval_every": 10, "eval_episodes": 2}
+    monkeypatch.setattr(study, "QUICK", tiny)
+    study.reproduce(tmp_path, quick=True, panels=study.PANELS[:1], lean=True)
+    out = run_script(DOCS / "robust/table.py", "--from-report", str(tmp_path))
+    rows = [json.loads(line) for line in out.splitlines()]
+    assert [(r["preset"], r["algo"]) for r in rows] == [
+        ("faithful", "offer"),
+        ("faithful", "pg"),
+        ("robust", "offer"),
+        ("robust", "pg"),
+    ]
+    saved = curves_of_results(tmp_path / "panel-a" / "robust")["offer"].penalty[:, -1]
+    np.testing.assert_allclose(rows[2]["penalty"], saved)
