@@ -1,4 +1,4 @@
-"""The robust preset (tasks/presets.py): one switch from the command line and from Python,
+"""The robust preset (``Config.robust``): one switch from the command line and from Python,
 recorded so that a re-run, a resume and ``offer evaluate`` rebuild it exactly."""
 
 import json
@@ -11,8 +11,6 @@ from offer import load_results
 from offer.cli import common, main
 from offer.core.config import ROBUST
 from offer.experiment.saved import evaluate_saved
-from offer.policies import Squashed
-from offer.tasks.presets import with_preset
 
 FAST = ["--runs", "2", "--episodes", "20", "--eval-every", "5", "--eval-episodes", "2"]
 
@@ -34,7 +32,7 @@ def test_the_preset_is_recorded_and_the_saved_policies_rebuilt(arm_run):
     the record) reproduce the run's last evaluation exactly."""
     record = json.loads((arm_run / "config.json").read_text())
     assert {k: record["configs"][0][k] for k in ROBUST} == ROBUST
-    assert record["policy"]["kind"] == "squashed" and record["policy"]["low"] == [-1.0, -1.0, -1.0]
+    assert record["policy"]["kind"] == "linear"  # the policy is the task's own
     table = evaluate_saved(arm_run)
     final = load_results(arm_run)["summary"]
     assert table["algos"]["offer"]["penalty"]["mean"] == pytest.approx(
@@ -69,17 +67,16 @@ def test_set_overrides_the_preset_and_faithful_changes_nothing(tmp_path):
     assert main([*argv, "--algo", "pg", *FAST, "--out", str(out)]) == 0
     config = json.loads((out / "config.json").read_text())
     assert config["configs"][0]["defensive"] == 0.2 and config["configs"][0]["trust_ratio"] == 3.0
-    assert config["policy"]["kind"] == "linear"  # discrete actions: nothing to squash
-    task = offer.make("robot-arm")
-    assert with_preset("faithful", task) == (task, task.defaults)
 
 
 def test_robust_in_python():
-    arm, config = offer.robust(offer.make("robot-arm"))
-    assert isinstance(arm.policy, Squashed) and config == offer.make("robot-arm").defaults.robust()
-    car = offer.make("mountain-car-unaliased")
-    task, config = offer.robust(car, car.defaults.replace(alpha=0.1))
-    assert task is car and config.alpha == 0.1 and config.trust_ratio == ROBUST["trust_ratio"]
+    config = offer.Config(alpha=0.1).robust()
+    assert config.alpha == 0.1 and config.trust_ratio == ROBUST["trust_ratio"] == 3.0
+    assert config.defensive == ROBUST["defensive"] == 0.1
+    assert offer.Config().preset("faithful") == offer.Config()
+    assert offer.Config().preset("robust") == offer.Config().robust()
+    with pytest.raises(offer.ConfigError, match="unknown preset 'bold'"):
+        offer.Config().preset("bold")
 
 
 def test_an_unknown_preset_exits_2(capsys):

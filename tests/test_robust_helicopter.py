@@ -18,7 +18,8 @@ RUNS = 8
 
 @pytest.fixture(scope="module")
 def finals():
-    task, config = offer.robust(offer.make("helicopter-gust"))
+    task = offer.make("helicopter-gust")
+    config = task.defaults.robust()
     out = {}
     for algo in ("offer", "pg"):
         curves = offer.train(task, config.replace(algo=algo, eval_every=5000), runs=RUNS, seed=0)

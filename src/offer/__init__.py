@@ -9,7 +9,6 @@ from offer.experiment.results import load_results, save_results
 from offer.experiment.saved import load_policy, load_proposal
 from offer.tasks.loading import load_task, make, tasks
 from offer.tasks.mlp import with_mlp, with_residual, with_squashed
-from offer.tasks.presets import robust
 
 __all__ = [
     "Config",
@@ -27,7 +26,6 @@ __all__ = [
     "make",
     "make_train",
     "policies",
-    "robust",
     "save_results",
     "tasks",
     "to_gymnasium",

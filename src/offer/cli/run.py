@@ -19,13 +19,12 @@ from offer.cli.common import (
     penalties,
 )
 from offer.core.algorithm import algorithms
-from offer.core.config import Config
+from offer.core.config import PRESETS, Config
 from offer.core.primary import resolve_curvature
 from offer.core.task import Task
 from offer.experiment.run import CHECKPOINT_EVERY, RECORD, RUNS, train_and_save
 from offer.tasks.loading import load_task, make
 from offer.tasks.mlp import MLP_FIELDS, mlp_fields, with_mlp, with_policy
-from offer.tasks.presets import PRESETS, with_preset
 
 DEMO = {
     "task": "mountain-car-unaliased",
@@ -64,7 +63,7 @@ def _configs(task: Task, args: argparse.Namespace, record: dict[str, Any]) -> li
     configs = []
     for algo in algos:
         base = task.defaults.replace(**recorded.get(algo, {}))
-        base = with_preset(args.preset or "faithful", task, base)[1]
+        base = base.preset(args.preset or "faithful")
         configs.append(base.replace(**changes, algo=algo))
         if configs[-1].primary == "newton":  # does Newton's curvature fit the policy?
             resolve_curvature(configs[-1].curvature, task.policy)
@@ -232,7 +231,7 @@ def _cmd_run(args: argparse.Namespace) -> None:
     if spec is None:
         raise UsageError("offer run needs a task (or --config FILE naming one)")
     task = _task_from_args(spec, _recorded_p(record) + args.p)
-    task = with_preset(args.preset or "faithful", _with_policy_args(task, args, record))[0]
+    task = _with_policy_args(task, args, record)
     configs = _configs(task, args, record)
     try:
         runs = args.runs if args.runs is not None else int(record.get("runs", RUNS))
@@ -296,8 +295,8 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
         "--preset",
         choices=PRESETS,
         default=None,
-        help="faithful: the paper's algorithm (the default); robust: bounded weights and steps, "
-        "actions squashed into their bounds (docs/design.md s.11); --set overrides either",
+        help="faithful: the paper's algorithm (the default); robust: bounded weights and steps "
+        "(--set defensive=0.1 --set trust_ratio=3; docs/design.md s.11); --set overrides it",
     )
     run.add_argument("--runs", type=int, default=None, help=f"runs per algorithm (default {RUNS})")
     run.add_argument("--episodes", type=int, default=None, help="training episodes per run")

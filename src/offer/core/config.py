@@ -14,6 +14,7 @@ CRITICS = ("reinforce", "ac")
 PRIMARIES = ("newton", "adam")
 CURVATURES = ("auto", "hessian", "fisher")
 ROBUST = {"defensive": 0.1, "trust_ratio": 3.0}  # Config.robust's levers (docs/design.md s.11)
+PRESETS = ("faithful", "robust")  # ``offer run --preset``: the paper's algorithm, or ROBUST on
 
 
 class ConfigError(InputError):
@@ -129,6 +130,12 @@ class Config:
         """A copy with the robust levers on (``ROBUST``: the defensive mixture and the trust
         region; docs/design.md s.11), the rest unchanged."""
         return self.replace(**ROBUST)
+
+    def preset(self, name: str) -> Config:
+        """A preset on top of this config: ``faithful`` (itself) or ``robust`` (``robust()``)."""
+        if name not in PRESETS:
+            raise ConfigError(f"unknown preset {name!r}; choose from {', '.join(PRESETS)}")
+        return self.robust() if name == "robust" else self
 
     def to_dict(self) -> dict[str, Any]:
         """The fields as a plain dict (for config.json)."""

@@ -96,7 +96,7 @@ def warn_if_degenerate(task: Task, curves: Curves) -> None:
             f"{np.median(low):.2g}, the lowest {low.min():.2g}, "
             f"largest weight {np.nanmax(curves.max_w):.3g}), so a few episodes carry the whole "
             "gradient; the robust preset bounds every weight and every step: offer run TASK "
-            "--preset robust (in Python: offer.robust(task) or config.robust())",
+            "--preset robust (in Python: config.robust())",
             stacklevel=3,
         )
 

@@ -12,8 +12,8 @@ normalisation; curvature "auto", i.e. the Fisher form) is timed at 48 and 256 ru
 Adam in place of Newton at 48 runs; each MLP row runs in a fresh subprocess, so that its
 ``peak_rss_mib`` is that row's alone.
 
-The robust preset (``bench_robust``: the defensive mixture's sampling, the weight diagnostics,
-the trust region, squashed actions where a task has them) is timed at 48 runs on mountain car and
+The robust preset (``bench_robust``: the defensive mixture's sampling and the trust region; the
+weight diagnostics are always on) is timed at 48 runs on mountain car and
 on the helicopter, next to the faithful rows.
 
 The helicopter row (``bench_helicopter``) trains ``helicopter-gust`` at its defaults (48 runs)
@@ -51,7 +51,6 @@ from offer.experiment.provenance import machine, peak_rss_mib
 from offer.studies import reference
 from offer.tasks.loading import make
 from offer.tasks.mlp import with_mlp
-from offer.tasks.presets import robust
 
 RUNS = (1, 8, 48, 256)
 TASK = "mountain-car-unaliased"
@@ -179,9 +178,8 @@ def bench_mlp_isolated(
 
 
 def bench_robust(task: Task, config: Config, runs: int) -> dict[str, Any]:
-    """``bench_offer`` with the robust preset (mixture sampling, diagnostics, trust region,
-    squashed actions where the task has them), and its rate against the faithful row's."""
-    row = bench_offer(*robust(task, config), runs)
+    """``bench_offer`` with the robust preset (the mixture's sampling, the trust region)."""
+    row = bench_offer(task, config.robust(), runs)
     row["preset"] = "robust"
     return row
 

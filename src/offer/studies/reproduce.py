@@ -24,11 +24,9 @@ from offer.experiment.provenance import machine
 from offer.experiment.results import ResultsExistError
 from offer.experiment.run import RUNS, train_and_save
 from offer.experiment.stats import fmt, fmt_finite, mean_se
-from offer.policies import Squashed
 from offer.studies.forgetting import forgetting_table
 from offer.studies.helicopter import study_of_curves
 from offer.tasks.loading import make
-from offer.tasks.presets import robust
 
 
 @dataclass(frozen=True)
@@ -476,9 +474,8 @@ def _robust_rows(
         )
     return [
         "**Beyond the paper: the robust preset** (`--preset robust`: "
-        f"{', '.join(f'{k} {v:g}' for k, v in ROBUST.items())}"
-        f"{', actions squashed into their bounds' if isinstance(task.policy, Squashed) else ''};"
-        f" docs/design.md s.11), the same runs and budget, {seconds:.0f} s. Robust minus "
+        f"{', '.join(f'{k} {v:g}' for k, v in ROBUST.items())}; docs/design.md s.11), the "
+        f"same runs and budget, {seconds:.0f} s. Robust minus "
         f"faithful final penalty: {'; '.join(diffs)}.",
         "",
         *_summary_rows(task, c),
@@ -583,10 +580,10 @@ def reproduce(
         lines += _fixed_point(task, curves)
         if panel.extras is not None:
             lines += panel.extras(task, curves, panel_dir)
-        robust_task, robust_base = robust(task, base)
+        robust_base = base.robust()
         robust_dir = panel_dir / "robust"
         robust_curves, robust_timings = train_and_save(
-            robust_task,
+            task,
             [robust_base.replace(algo=a) for a in ("offer", "pg")],
             runs,
             seed,
@@ -594,7 +591,7 @@ def reproduce(
             progress=progress_factory,
             label=f"{panel.letter}) robust ",
         )
-        lines += _robust_rows(robust_task, curves, robust_curves, sum(robust_timings.values()))
+        lines += _robust_rows(task, curves, robust_curves, sum(robust_timings.values()))
         if lean:
             for folder in (panel_dir, robust_dir):
                 for bulky in (CHECKPOINTS, PARAMS, "figure.png"):

@@ -9,15 +9,16 @@ from typing import Any
 
 import numpy as np
 
+from offer.core.config import PRESETS
 from offer.core.task import Task
 from offer.core.train import Curves, train
 from offer.experiment.stats import fmt, mean_se
 from offer.studies.forgetting import safety_events
 from offer.studies.reproduce import arm_safe_line
 from offer.tasks.mlp import can_squash, with_squashed
-from offer.tasks.presets import PRESETS, with_preset
 
 ALGOS = ("offer", "pg")
+MAX_STRATA = 4  # the table shows each stratum's penalty up to this many strata
 
 
 def compare(task: Task, runs: int, seed: int = 0, episodes: int | None = None) -> list[dict]:
@@ -25,7 +26,7 @@ def compare(task: Task, runs: int, seed: int = 0, episodes: int | None = None) -
     squashing alone where the task's actions can be squashed; one row each: final values per
     run, plus the arm's lost runs."""
     rows = []
-    variants = [with_preset(preset, task) for preset in PRESETS]
+    variants = [(task, task.defaults.preset(preset)) for preset in PRESETS]
     if can_squash(task):  # squashing alone: the faithful config, the actions squashed
         variants.append((with_squashed(task), task.defaults))
     for preset, (preset_task, base) in zip((*PRESETS, "squashed"), variants, strict=False):
@@ -72,9 +73,13 @@ def table(rows: list[dict]) -> str:
     for r in rows:
         x = np.asarray(r["penalty"], float)
         strata = np.asarray(r["strata"], float)
-        per = "; ".join(
-            f"{n} {fmt(*map(float, mean_se(strata[:, i])))}"
-            for i, n in enumerate(r["strata_names"])
+        per = (
+            "; ".join(
+                f"{n} {fmt(*map(float, mean_se(strata[:, i])))}"
+                for i, n in enumerate(r["strata_names"])
+                if strata.shape[1] <= MAX_STRATA
+            )
+            or f"({strata.shape[1]} strata)"
         )
         diff = ""
         if r["preset"] != "faithful" and (r["task"], r["algo"], "faithful") in by_key:
