@@ -150,7 +150,7 @@ def test_fstar_window():
 
 
 @pytest.mark.slow
-def test_helicopter_levers():
+def test_helicopter_levers(tmp_path):
     """``python docs/helicopter/levers.py 2 4 --rows ...``: one JSON line per row asked for,
     its levers and policy applied."""
     names = ["pg", "offer-defensive", "offer-defensive-trust-squashed", "pg-trust-residual"]
@@ -169,6 +169,11 @@ def test_helicopter_levers():
         assert all(0 <= c <= 1 for c in r["crashed_gust"])
     assert rows[0]["max_w"] == 1.0  # PG: w = 1
     assert rows[1]["max_w"] <= 10.0 * (1 + 1e-5)  # defensive 0.1: w <= 1/lambda
+    saved = tmp_path / "levers.jsonl"
+    saved.write_text(out)
+    printed = run_script(DOCS / "helicopter/levers.py", "--table", str(saved)).splitlines()
+    assert len(printed) == 2 + len(names)
+    assert "s.e.)" in printed[3]  # offer-defensive paired with pg
 
 
 @pytest.mark.slow

@@ -2,16 +2,20 @@
 
 Trains RUNS runs x EPISODES episodes per row (seed 0), then evaluates every run's final policy
 with 100 episodes per stratum (``studies.helicopter.final_strata``) and prints one JSON line per
-row: ``python docs/helicopter/levers.py [RUNS [EPISODES]] [--rows NAME ...] > levers.jsonl``.
+row: ``python docs/helicopter/levers.py [RUNS [EPISODES]] [--rows NAME ...] > levers.jsonl``;
+``--table FILE ...`` prints the markdown table of saved rows (docs/helicopter/README.md), each
+OFFER row paired by seed with the PG row of the same levers and step size.
 """
 
 import argparse
 import json
+import sys
 import time
 
 import numpy as np
 
 import offer
+from offer.experiment.stats import mean_se
 from offer.studies.helicopter import final_strata
 from offer.tasks.mlp import with_residual, with_squashed
 
@@ -68,8 +72,49 @@ def row(name: str, runs: int, episodes: int, episodes_per_stratum: int = 100) ->
     }
 
 
+def pg_partner(name: str) -> str:
+    """The PG row with an OFFER row's levers and policy (the defensive mixture is OFFER's)."""
+    return "pg" + name.replace("offer-defensive", "offer", 1).removeprefix("offer")
+
+
+def table(rows: list[dict]) -> str:
+    """The markdown table of saved rows: mean ± s.e. over runs, medians of the weights'
+    ESS / n, and PG minus OFFER paired by seed (in s.e. of the difference)."""
+    by_name = {r["row"]: r for r in rows}
+    lines = [
+        "| row | expected cost | median | calm | gust | crashed in gusts | in calm | "
+        "runs > 2x start | ESS/n last | lowest | max w | PG - OFFER: expected, crashes |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+
+    def cell(x: list[float]) -> str:
+        mean, se = mean_se(np.asarray(x))
+        return f"{mean:,.0f} ± {se:,.0f}"
+
+    for r in rows:
+        paired = ""
+        partner = by_name.get(pg_partner(r["row"])) if r["algo"] == "offer" else None
+        if partner is not None:
+            cost = np.asarray(partner["expected"]) - np.asarray(r["expected"])
+            crash = np.asarray(partner["crashed_gust"]) - np.asarray(r["crashed_gust"])
+            (dc, sc), (dk, sk) = mean_se(cost), mean_se(crash)
+            paired = f"{dc:,.0f} ± {sc:,.0f} ({dc / sc:.1f} s.e.), {dk:.1%} ({dk / sk:.1f} s.e.)"
+        lines.append(
+            f"| {r['row']} | {cell(r['expected'])} | {np.median(r['expected']):,.0f} | "
+            f"{cell(r['calm'])} | {cell(r['gust'])} | {np.mean(r['crashed_gust']):.1%} | "
+            f"{np.mean(r['crashed_calm']):.1%} | {r['above_2x_start']} | "
+            f"{np.median(r['ess_final']):.3g} | {np.median(r['ess_lowest']):.3g} | "
+            f"{r['max_w']:,.0f} | {paired} |"
+        )
+    return "\n".join(lines)
+
+
 def main() -> None:
-    """Train and evaluate the rows asked for (all by default); print each as a JSON line."""
+    """Train and evaluate the rows asked for (all by default), print each as a JSON line; or
+    print the table of saved rows."""
+    if sys.argv[1:2] == ["--table"]:
+        print(table([json.loads(line) for f in sys.argv[2:] for line in open(f) if line.strip()]))
+        return
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("runs", nargs="?", type=int, default=16)
     parser.add_argument("episodes", nargs="?", type=int, default=10_000)
