@@ -161,26 +161,28 @@ def test_training_with_the_trust_region_bounds_theta_s_moves(unaliased):
 
     ratio = 1.5
     config = unaliased.defaults.replace(
-        episodes=40, eval_every=1, eval_episodes=1, trust_ratio=ratio
+        episodes=15, eval_every=1, eval_episodes=1, trust_ratio=ratio
     )
     trainer = make_train(unaliased, config)
     states = jax.jit(jax.vmap(trainer.init))(jax.random.split(jax.random.PRNGKey(0), 3))
     chunk = jax.jit(trainer.chunk)
     moves = []
-    for _ in range(40):
+    for _ in range(15):
         moved, _ = chunk(states)
         moves.append(np.linalg.norm(np.asarray(moved.theta - states.theta).reshape(3, -1), axis=1))
         states = moved
     moves = np.asarray(moves, np.float64)  # (updates, runs)
+    at_bound = 0
     for run in range(3):
         log_ref, n = 0.0, 0
         for move in moves[:, run]:
             if n:
                 assert move <= ratio * np.exp(log_ref) * (1 + 1e-3)
+                at_bound += move >= ratio * np.exp(log_ref) * (1 - 1e-3)
             if move > 0:
                 n += 1
                 log_ref += (np.log(move) - log_ref) / n
-    assert np.all(moves.max(axis=0) > 0)
+    assert np.all(moves.max(axis=0) > 0) and at_bound > 0  # the bound was reached, and held
 
 
 def test_an_unbounded_config_keeps_the_paper_s_primary_state(unaliased):

@@ -113,8 +113,8 @@ def test_squashing_needs_continuous_bounded_actions():
 
 def test_the_residual_starts_at_the_linear_controller_and_its_gradient_is_autodiff_s(key):
     """At init the residual's mean is the helicopter's baseline (the network's output is 0);
-    its linear part's score equals the linear Gaussian's closed form, the network's is not 0
-    in the output layer, and after training the network's output is no longer 0."""
+    its linear part's score equals the linear Gaussian's closed form, and the network's is not
+    0 in the output layer."""
     task = with_residual(offer.make("helicopter-gust"))
     linear = offer.make("helicopter-gust")
     params = task.policy.init(key)
@@ -129,6 +129,12 @@ def test_the_residual_starts_at_the_linear_controller_and_its_gradient_is_autodi
         score["linear"], linear.policy.score(params["linear"], traj, coef), rtol=2e-4, atol=1e-4
     )
     assert float(jnp.abs(score["network"]["net"]["out"]["kernel"]).sum()) > 0
+
+
+@pytest.mark.slow
+def test_training_moves_the_residual_network(key):
+    """After 20 episodes of OFFER on the helicopter the network's output layer is not 0."""
+    task = with_residual(offer.make("helicopter-gust"))
     config = task.defaults.replace(episodes=20, eval_every=20, eval_episodes=1)
     final = offer.train(task, config, runs=1, seed=0).final_state.theta
     out = jax.tree.map(lambda x: x[0], final)["network"]["net"]["out"]["kernel"]

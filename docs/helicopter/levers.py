@@ -34,6 +34,8 @@ ROWS = {  # name: (algo, config changes, policy)
     "pg-trust-residual": ("pg", BOUND, "residual"),
     "offer-defensive-trust-alpha-0.01": ("offer", {**BOTH, "alpha": 0.01}, "linear"),
     "pg-trust-alpha-0.01": ("pg", {**BOUND, "alpha": 0.01}, "linear"),
+    "offer-defensive-trust-residual-alpha-0.01": ("offer", {**BOTH, "alpha": 0.01}, "residual"),
+    "pg-trust-residual-alpha-0.01": ("pg", {**BOUND, "alpha": 0.01}, "residual"),
 }
 POLICIES = {"linear": lambda t: t, "squashed": with_squashed, "residual": with_residual}
 START = 2792  # the baseline controller's expected cost (docs/helicopter/README.md)
