@@ -298,7 +298,11 @@ def train(
     """Train ``runs`` independent runs of Alg. 3 (vmapped) and return their evaluation curves.
 
     ``progress(episodes)`` is called after each chunk with the episodes done per run; runs are
-    split over at most ``devices`` devices (``parallel_over_runs``), which does not change them.
+    split over at most ``devices`` devices (``parallel_over_runs``). The split changes no
+    number on the built-in tasks' defaults (tests/test_rollout.py), but XLA compiles each device's
+    share of the batch anew and may order a float operation otherwise, so a run that amplifies
+    its last bits can drift from its one-device twin (robust OFFER on robot-arm-continuous:
+    a 4e-7 relative difference after 250 episodes; docs/robust/README.md).
     ``after_chunk(Snapshot)`` (checkpoints, interruptions) is called after each chunk and may
     return True to stop there: the curves then end at that point. ``resume`` continues from a
     ``Snapshot`` (a checkpoint): the rest of the run is the same as an uninterrupted one.
