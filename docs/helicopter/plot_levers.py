@@ -16,7 +16,7 @@ START = 2792  # the baseline controller's expected cost
 def main(rows_file: str, out: str) -> None:
     """Read the rows, draw both panels, save the figure."""
     rows = [json.loads(line) for line in open(rows_file) if line.strip()]
-    fig = Figure(figsize=(13, 5))
+    fig = Figure(figsize=(14, 7))
     curves, finals = fig.subplots(1, 2, gridspec_kw={"width_ratios": [3, 2]})
     for i, row in enumerate(rows):
         episodes = np.asarray(row["curve_episode"])
@@ -32,7 +32,7 @@ def main(rows_file: str, out: str) -> None:
     curves.set_title("mean over runs (dashed: the baseline controller)")
     curves.legend(fontsize=7)
     finals.set_xticks(range(len(rows)), [r["row"] for r in rows], rotation=60, ha="right")
-    finals.set(ylabel="final expected cost per run (100 episodes per stratum)")
+    finals.set(ylabel="final cost per run (100 episodes per stratum)")
     fig.tight_layout()
     fig.savefig(out, dpi=110)
 
