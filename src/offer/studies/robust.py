@@ -48,7 +48,10 @@ def row_of(task: Task, preset: str, curves: Curves, seconds: float | None = None
         "runs": int(curves.penalty.shape[0]),
         "episodes": int(curves.episode[-1]),
         "penalty": curves.penalty[:, -1].tolist(),
-        "strata": curves.penalty_strata[:, -1].tolist(),
+        "n_strata": int(curves.penalty_strata.shape[-1]),
+        "strata": curves.penalty_strata[:, -1].tolist()  # shown up to MAX_STRATA strata
+        if curves.penalty_strata.shape[-1] <= MAX_STRATA
+        else None,
         "strata_names": list(task.envvars.stratum_names()),
         "ess_final": curves.ess_fraction[:, -1].tolist(),
         "seconds": None if seconds is None else round(seconds, 1),
@@ -72,15 +75,14 @@ def table(rows: list[dict]) -> str:
     by_key = {(r["task"], r["algo"], r["preset"]): r for r in rows}
     for r in rows:
         x = np.asarray(r["penalty"], float)
-        strata = np.asarray(r["strata"], float)
-        per = (
-            "; ".join(
+        if r["strata"] is None:
+            per = f"({r['n_strata']} strata)"
+        else:
+            strata = np.asarray(r["strata"], float)
+            per = "; ".join(
                 f"{n} {fmt(*map(float, mean_se(strata[:, i])))}"
                 for i, n in enumerate(r["strata_names"])
-                if strata.shape[1] <= MAX_STRATA
             )
-            or f"({strata.shape[1]} strata)"
-        )
         diff = ""
         if r["preset"] != "faithful" and (r["task"], r["algo"], "faithful") in by_key:
             y = np.asarray(by_key[(r["task"], r["algo"], "faithful")]["penalty"], float)
