@@ -3,7 +3,9 @@
 ``primary="newton"`` is the paper's diagonal Newton step alpha_i g / (H_M + damping), with H the
 exact Hessian diagonal of log pi (``curvature="hessian"``, linear policies) or the Fisher form
 sum_t gamma^t (-q_t) (grad log pi)^2 (``curvature="fisher"``, any policy; docs/design.md s.10).
-``primary="adam"`` is optax's Adam on the same gradient (ascent), with no curvature.
+``primary="adam"`` is optax's Adam on the same gradient (ascent), with no curvature. Either
+step can be bounded by a trust region relative to the steps' running scale (``trust_ratio``,
+``bound_step``; docs/design.md s.11).
 
 Curvature sign (our decision; the paper's assumption 7 needs H_M > 0): the Hessian estimate uses
 q_t = the return-to-go *without* the baseline. Rewards are negative penalties, so q_t <= 0, and
@@ -132,7 +134,8 @@ def bound_step(state: TrustState, step: Params, ratio: float) -> tuple[TrustStat
     geometric mean of the past bounded steps' norms where it is longer (its direction kept).
 
     The reference is in the step's own units, so one ``ratio`` fits every task; a bounded step
-    enters it at its bounded norm, so a huge step moves it by at most log(ratio) / window.
+    enters it at its bounded norm, so a huge step raises log of the reference by at most
+    log(ratio) / min(n, TRUST_WINDOW) at the n-th step.
     """
     norm = optax.tree.norm(step)
     limit = jnp.where(state.n > 0, ratio * jnp.exp(state.log_norm), jnp.inf)
