@@ -139,11 +139,15 @@ def test_reproduce_quick_writes_every_file_of_the_report(tmp_path, capsys):
             assert (out / f"panel-{letter}" / name).stat().st_size > 0
         assert f"`{task}`" in report and f"](panel-{letter}.png)" in report
     # per panel a table of means and one of medians, each with a row per algorithm, then the
-    # claims tested both ways; the arm's forgetting table has a row per algorithm too
-    assert report.count("| algo (mean ± s.e. over runs) |") == 6
-    assert report.count("| algo (median over runs) |") == 6
+    # claims tested both ways, then the same two tables for the robust preset; the arm's
+    # forgetting table has a row per algorithm too
+    assert report.count("| algo (mean ± s.e. over runs) |") == 2 * 6
+    assert report.count("| algo (median over runs) |") == 2 * 6
     assert report.count("| claim (and our test on the mean) |") == 6
-    assert report.count("| offer |") == 2 * 6 + 1 and report.count("| pg |") == 2 * 6 + 1
+    assert report.count("**Beyond the paper: the robust preset**") == 6
+    assert report.count("| offer |") == 4 * 6 + 1 and report.count("| pg |") == 4 * 6 + 1
+    for letter in "abcdef":
+        assert (out / f"panel-{letter}" / "robust" / "curves.csv").stat().st_size > 0
     assert "| algo | safe at the end | ever safe | lost |" in report
     assert (out / "panel-f" / "episode.png").stat().st_size > 0
     assert "](panel-f/episode.png)" in report and "| OFFER |" in report
