@@ -15,18 +15,11 @@ import offer
 from offer.experiment.results import curves_of_results
 from offer.experiment.saved import task_of
 from offer.studies.robust import compare, row_of, table
+from offer.tasks.builtin import BUILTIN
 
-TASKS = (
-    "mountain-car-unaliased",
-    "mountain-car-aliased",
-    "mountain-car-4feature",
-    "robot-arm",
-    "robot-arm-continuous",
-    "helicopter-hover",
-    "helicopter-gust",
-    "examples/cartpole_gust.py:make_task",
-)
-EPISODES = {"examples/cartpole_gust.py:make_task": 5000}  # the example's own budget
+EXAMPLE = "examples/cartpole_gust.py:make_task"
+TASKS = (*BUILTIN, EXAMPLE)  # every built-in task and the worked example
+EPISODES = {EXAMPLE: 5000}  # the example's own budget
 
 
 def from_report(report: Path) -> None:
