@@ -25,7 +25,7 @@ SPEC = ROOT / "benchmarks" / "rare-events.toml"
 def test_the_benchmark_spec_parses_with_equal_episode_budgets(monkeypatch):
     monkeypatch.chdir(ROOT)  # the example task is named relative to the repository
     spec = load_spec(SPEC)
-    assert len(spec.tasks) == 8 and "examples/cartpole_gust.py:make_task" in spec.tasks
+    assert len(spec.tasks) == 9 and "examples/cartpole_wind.py:make_task" in spec.tasks
     assert {split_entry(a)[0] for a in spec.algos} == set(algorithms())
     assert "offer+robust" in spec.algos and spec.runs == 48 and spec.seeds == (0,)
     assert spec.budget == "episodes" and set(spec.thresholds) == set(spec.tasks)
