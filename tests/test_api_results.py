@@ -54,6 +54,7 @@ def spec(tmp_path_factory):
     return f"{path}:make_task"
 
 
+@pytest.mark.slow
 def test_the_directory_is_read_by_plot_evaluate_and_config_replay(spec, tmp_path, capsys):
     out = tmp_path / "res"
     curves, _ = offer.train_and_save(load_task(spec), [CONFIG], 2, 0, out, spec=spec)
@@ -82,6 +83,7 @@ def test_a_task_made_only_in_python_says_how_to_make_it_loadable(spec, tmp_path,
     assert len(err.strip().splitlines()) == 1
 
 
+@pytest.mark.slow
 def test_a_second_writer_is_refused_with_the_holders_pid(spec, tmp_path):
     """While one writer holds the directory's lock, another train_and_save is refused (before
     anything of the directory is touched) and names the holder; once it is free, it runs."""

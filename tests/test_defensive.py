@@ -154,6 +154,7 @@ def test_the_trust_region_keeps_the_direction_and_bounds_by_the_running_scale():
     np.testing.assert_allclose(float(state.log_norm), ref_log, rtol=1e-4, atol=1e-4)
 
 
+@pytest.mark.slow
 def test_training_with_the_trust_region_bounds_theta_s_moves(unaliased):
     """In training, theta's move at every update is at most ratio x the running scale of the
     moves before it (the first one free): the bound acts on the step Alg. 4 takes."""

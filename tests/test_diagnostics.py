@@ -42,6 +42,7 @@ def test_the_statistics_equal_numpy_on_stored_weights():
     assert float(mean_w2(huge)) == np.inf and float(max_weight(huge)) == pytest.approx(1e20)
 
 
+@pytest.mark.slow
 def test_training_records_them_per_interval(unaliased):
     config = unaliased.defaults.replace(**SHORT)
     offer_c = offer.train(unaliased, config, runs=2, seed=0)

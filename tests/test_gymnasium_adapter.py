@@ -251,6 +251,7 @@ def test_observed_variable_selects_a_copy_of_the_features():
     assert np.all(np.asarray(traj.idx[1, 0]) >= half)
 
 
+@pytest.mark.slow
 def test_train_runs_on_a_host_env():
     def fall(step):
         return float(step.terminated)  # a cost: Alg. 4 needs non-negative penalties

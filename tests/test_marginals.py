@@ -67,6 +67,7 @@ class Heavy(NamedDock):
         return Dock(z, jnp.array(True)), penalty, jnp.array(True)
 
 
+@pytest.mark.slow
 def test_summary_curves_evaluate_figure_and_the_closing_line_report_each_value(tmp_path):
     ev = Product(heavy=Bernoulli(0.05, labels=("light", "heavy")), dg=Normal(0.0, 1.0))
     task = offer.Task("payload", Heavy(), ev, Linear((0.0,), (1.0,)), LinearSoftmax(2, 2))

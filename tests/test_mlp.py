@@ -312,6 +312,7 @@ def test_curvature_choices():
         offer.Config(primary="sgd").validated()
 
 
+@pytest.mark.slow
 def test_a_user_policy_needs_only_log_prob_and_act():
     """A policy written from scratch (no gradients of its own) trains through autodiff."""
 

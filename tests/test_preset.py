@@ -27,6 +27,7 @@ def arm_run(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 def test_the_preset_is_recorded_and_the_saved_policies_rebuilt(arm_run):
     """config.json holds the levers and the squashed policy; the saved policies (rebuilt from
     the record) reproduce the run's last evaluation exactly."""
@@ -62,6 +63,7 @@ def test_a_robust_run_resumes_to_the_same_numbers(arm_run, tmp_path, monkeypatch
     assert (out / "curves.csv").read_text() == (arm_run / "curves.csv").read_text()
 
 
+@pytest.mark.slow
 def test_set_overrides_the_preset_and_faithful_changes_nothing(tmp_path):
     out = tmp_path / "res"
     argv = ["run", "mountain-car-unaliased", "--preset", "robust", "--set", "defensive=0.2"]

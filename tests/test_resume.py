@@ -236,6 +236,7 @@ def test_an_unreadable_last_checkpoint_is_set_aside_and_the_run_finishes(tmp_pat
     assert sorted(p.name for p in (out / "checkpoints" / "offer").iterdir() if p.name.isdigit())
 
 
+@pytest.mark.slow
 def test_an_edited_record_is_refused_naming_the_fields(tmp_path, capsys):
     """A stopped run whose run.json was edited (eval_every, alpha) does not resume: one line
     naming each changed field, exit 2, nothing trained; undone, it resumes."""

@@ -166,6 +166,7 @@ def test_load_errors_are_one_line(task_file, spec, message, capsys):
     assert err.count("\n") == 1 and err.startswith("offer: error:")
 
 
+@pytest.mark.slow
 def test_cli_runs_a_task_file(task_file, tmp_path, capsys):
     out = tmp_path / "res"
     code = main(
