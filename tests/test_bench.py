@@ -2,14 +2,15 @@
 
 import pytest
 
+from offer.core.algorithm import algorithms
 from offer.studies.bench import format_table, run_benchmark
 
 
 @pytest.mark.slow
-def test_the_benchmark_has_a_robust_row_next_to_the_faithful_one():
+def test_the_benchmark_has_robust_and_per_method_rows_next_to_the_faithful_one():
     result = run_benchmark(
         runs=(2,),
-        episodes=10,
+        episodes=40,
         numpy_seconds=0.5,
         gym_steps=1000,
         log=lambda m: None,
@@ -18,6 +19,7 @@ def test_the_benchmark_has_a_robust_row_next_to_the_faithful_one():
         mlp_adam_runs=(),
         helicopter_runs=0,
         robust_runs=2,
+        method_runs=2,
     )
     faithful, robust = result["offer"]
     assert "preset" not in faithful and robust["preset"] == "robust"
@@ -25,3 +27,9 @@ def test_the_benchmark_has_a_robust_row_next_to_the_faithful_one():
     table = format_table(result)
     assert "| linear | newton (hessian) | 2 |" in table
     assert "| linear (robust) | newton (hessian) | 2 |" in table
+    methods = {row["algo"]: row for row in result["methods"]}
+    assert set(methods) == set(algorithms()) and methods["offer"]["vs_offer"] == 1.0
+    assert {row["episodes_per_run"] for row in methods.values()} == {40}  # EPOpt: 2 iterations x 20
+    assert methods["epopt"]["episodes_per_iteration"] == 20 and methods["pg"]["rates"]
+    for name in algorithms():
+        assert f"| {name} | {methods[name]['episodes_per_iteration']} |" in table

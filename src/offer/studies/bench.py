@@ -36,12 +36,14 @@ import os
 import subprocess
 import sys
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import jax
 import numpy as np
 
+from offer.core.algorithm import algorithms, with_algorithm
 from offer.core.config import Config
 from offer.core.devices import parallel_over_runs
 from offer.core.primary import resolve_curvature
@@ -61,6 +63,8 @@ MLP_HIDDEN = (64, 64)
 MLP_RUNS = (48, 256)  # Newton (Fisher curvature)
 MLP_ADAM_RUNS = (48,)  # Adam: the MLP's cost without curvature
 HELICOPTER_RUNS = 48
+METHOD_RUNS = 48  # the peer methods' rows (issue 22: within 15% of offer's rate)
+METHOD_ROUNDS = 5
 ROBUST_RUNS = 48  # the robust preset's row (and the helicopter's) at this many runs
 
 
@@ -89,8 +93,31 @@ def xla_memory_mib(compiled: Any, devices: int) -> dict[str, float | None]:
     return {"xla_mib": per_device * devices, "xla_mib_per_device": per_device}
 
 
-def bench_offer(task: Task, config: Config, runs: int) -> dict[str, Any]:
-    """Time ``config.episodes`` episodes of full OFFER training for ``runs`` vmapped runs."""
+@dataclass
+class Prepared:
+    """A compiled training of ``runs`` vmapped runs, ready to be timed chunk by chunk."""
+
+    state: Any
+    chunk: Any
+    chunks: int
+    compile_s: float
+    eval_s: float
+    devices: int
+    memory: dict[str, float | None]
+
+    def time(self) -> tuple[int, float]:
+        """Train ``chunks`` chunks: (used environment steps, seconds)."""
+        before = int(np.sum(self.state.env_steps))
+        start = time.perf_counter()
+        for _ in range(self.chunks):
+            self.state, _ = self.chunk(self.state)
+        jax.block_until_ready(self.state)
+        return int(np.sum(self.state.env_steps)) - before, time.perf_counter() - start
+
+
+def prepare(task: Task, config: Config, runs: int) -> Prepared:
+    """Compile ``config``'s training chunk and evaluation for ``runs`` runs (compile timed
+    ahead of time) and time one evaluation."""
     trainer = make_train(task, config)
     state = jax.jit(jax.vmap(trainer.init))(run_keys(0, runs))
     evaluate, state = parallel_over_runs(trainer.evaluate, state, None)
@@ -100,21 +127,21 @@ def bench_offer(task: Task, config: Config, runs: int) -> dict[str, Any]:
     chunk = chunk.lower(state).compile()
     evaluate = evaluate.lower(state).compile()
     compile_s = time.perf_counter() - start
-    memory = xla_memory_mib(chunk, devices)
     state, _ = evaluate(state)
     jax.block_until_ready(state)
     start = time.perf_counter()
     state, _ = evaluate(state)
     jax.block_until_ready(state)
     eval_s = time.perf_counter() - start
-    steps_before = int(np.sum(state.env_steps))
     chunks = config.episodes // config.eval_every
-    start = time.perf_counter()
-    for _ in range(chunks):
-        state, _ = chunk(state)
-    jax.block_until_ready(state)
-    train_s = time.perf_counter() - start
-    used = int(np.sum(state.env_steps)) - steps_before
+    memory = xla_memory_mib(chunk, devices)
+    return Prepared(state, chunk, chunks, compile_s, eval_s, devices, memory)
+
+
+def bench_offer(task: Task, config: Config, runs: int) -> dict[str, Any]:
+    """Time ``config.episodes`` episodes of full OFFER training for ``runs`` vmapped runs."""
+    prepared = prepare(task, config, runs)
+    used, train_s = prepared.time()
     newton = config.primary == "newton"
     return {
         "policy": policy_label(task),
@@ -126,13 +153,53 @@ def bench_offer(task: Task, config: Config, runs: int) -> dict[str, Any]:
         "env_steps_per_s": used / train_s,
         "train_s": train_s,
         "s_per_1000_episodes_per_run": train_s / config.episodes * 1000,
-        "compile_s": compile_s,
-        "eval_share": min(1.0, eval_s * chunks / train_s),
-        "devices": devices,
-        **memory,
+        "compile_s": prepared.compile_s,
+        "eval_share": min(1.0, prepared.eval_s * prepared.chunks / train_s),
+        "devices": prepared.devices,
+        **prepared.memory,
         "peak_rss_mib": peak_rss_mib(),
         "rss_scope": "process so far",
     }
+
+
+def _equal_episodes(config: Config) -> Config:
+    """``config`` training its ``episodes`` episodes per run in one chunk when an iteration draws
+    ``batch_size`` of them (EPOpt), so that every algorithm's row trains as many episodes."""
+    if config.batch_size == 1:
+        return config
+    iterations = max(1, config.episodes // config.batch_size)
+    return config.replace(episodes=iterations, eval_every=iterations)
+
+
+def bench_methods(
+    task: Task, config: Config, runs: int, rounds: int = METHOD_ROUNDS
+) -> list[dict[str, Any]]:
+    """Every registered algorithm (``offer`` first) at ``runs`` runs, each with its own
+    defaults (EPOpt's batch of 20 episodes per iteration): each compiled once, then timed in
+    ``rounds`` rounds that take the algorithms in turn, so that a busy machine slows all alike;
+    the median rate per algorithm and its ratio to OFFER's median."""
+    names = ("offer", *(a for a in algorithms() if a != "offer"))
+    configs = {a: _equal_episodes(with_algorithm(config, a)) for a in names}
+    prepared = {a: prepare(task, c, runs) for a, c in configs.items()}
+    rates: dict[str, list[float]] = {a: [] for a in names}
+    for _ in range(rounds):
+        for a in names:
+            used, seconds = prepared[a].time()
+            rates[a].append(used / seconds)
+    offer_rate = float(np.median(rates["offer"]))
+    return [
+        {
+            "algo": a,
+            "runs": runs,
+            "episodes_per_run": configs[a].episodes * configs[a].batch_size,
+            "episodes_per_iteration": configs[a].batch_size,
+            "env_steps_per_s": float(np.median(rates[a])),
+            "rates": rates[a],
+            "vs_offer": float(np.median(rates[a])) / offer_rate,
+            "compile_s": prepared[a].compile_s,
+        }
+        for a in names
+    ]
 
 
 def mlp_task(hidden: tuple[int, ...] = MLP_HIDDEN) -> Task:
@@ -398,12 +465,14 @@ def run_benchmark(
     mlp_adam_runs: tuple[int, ...] = MLP_ADAM_RUNS,
     helicopter_runs: int = HELICOPTER_RUNS,
     robust_runs: int = ROBUST_RUNS,
+    method_runs: int = METHOD_RUNS,
 ) -> dict[str, Any]:
     """The whole benchmark: OFFER (linear policy) at each runs value, the MLP policy (Newton at
     ``mlp_runs``, Adam at ``mlp_adam_runs``, each row in a fresh process), both peers, then the
     Gymnasium adapter against raw Gymnasium (``bench_host``; no rows if ``host_batches`` is
     empty) and the helicopter (``bench_helicopter``; none if ``helicopter_runs`` is 0); the
-    robust preset at ``robust_runs`` when that is one of ``runs``."""
+    robust preset at ``robust_runs`` when that is one of ``runs``; every algorithm at
+    ``method_runs`` runs (``bench_methods``; none if 0)."""
     task = make(TASK)
     config = Config(episodes=episodes, eval_every=min(episodes, Config().eval_every)).validated()
     rows = []
@@ -413,6 +482,12 @@ def run_benchmark(
     if robust_runs in runs:
         rows.append(bench_robust(task, config, robust_runs))
         log(f"  robust runs {robust_runs}: {rows[-1]['env_steps_per_s']:.3g} steps/s")
+    methods = bench_methods(task, config, method_runs) if method_runs else []
+    for row in methods:
+        log(
+            f"  {row['algo']} runs {row['runs']}: {row['env_steps_per_s']:.3g} steps/s "
+            f"({row['vs_offer']:.2f}x offer's)"
+        )
     mlp_rows = []
     for primary, mlp_r in [("newton", r) for r in mlp_runs] + [("adam", r) for r in mlp_adam_runs]:
         mlp_rows.append(bench_mlp_isolated(config.replace(primary=primary), mlp_r, log=log))
@@ -447,6 +522,7 @@ def run_benchmark(
         "algo": "offer",
         "machine": machine(),
         "offer": rows + mlp_rows,
+        "methods": methods,
         "numpy": numpy_peer,
         "gymnasium": gym_peer,
         "ratios_at_runs": ref["runs"],
@@ -494,6 +570,21 @@ def format_table(result: dict[str, Any]) -> str:
     ]
     if cumulative:
         lines.append("* peak RSS of the benchmark process so far (earlier rows included).")
+    methods = result.get("methods", [])
+    if methods:
+        lines += [
+            "",
+            f"Every algorithm at {methods[0]['runs']} runs, its own defaults, as many episodes "
+            "per run as OFFER (medians of rounds taking the algorithms in turn)",
+            "",
+            "| algo | episodes per iteration | used env steps/s | / offer's | compile s |",
+            "|---|---:|---:|---:|---:|",
+        ]
+        for row in methods:
+            lines.append(
+                f"| {row['algo']} | {row['episodes_per_iteration']} | "
+                f"{row['env_steps_per_s']:,.0f} | {row['vs_offer']:.2f}x | {row['compile_s']:.1f} |"
+            )
     gym = result["gymnasium"]["env_steps_per_s"]
     lines += [
         "",
