@@ -106,13 +106,16 @@ class Prepared:
     memory: dict[str, float | None]
 
     def time(self) -> tuple[int, float]:
-        """Train ``chunks`` chunks: (used environment steps, seconds)."""
-        before = int(np.sum(self.state.env_steps))
+        """Train ``chunks`` chunks from the prepared state (the same work at every call): (used
+        environment steps, seconds); the chunk donates its input, so it trains a copy."""
+        state = jax.tree.map(lambda x: jax.device_put(x.copy(), x.sharding), self.state)
+        jax.block_until_ready(state)
         start = time.perf_counter()
         for _ in range(self.chunks):
-            self.state, _ = self.chunk(self.state)
-        jax.block_until_ready(self.state)
-        return int(np.sum(self.state.env_steps)) - before, time.perf_counter() - start
+            state, _ = self.chunk(state)
+        jax.block_until_ready(state)
+        seconds = time.perf_counter() - start
+        return int(np.sum(state.env_steps)) - int(np.sum(self.state.env_steps)), seconds
 
 
 def prepare(task: Task, config: Config, runs: int) -> Prepared:
