@@ -33,3 +33,11 @@ def test_the_benchmark_has_robust_and_per_method_rows_next_to_the_faithful_one()
     assert methods["epopt"]["episodes_per_iteration"] == 20 and methods["pg"]["rates"]
     for name in algorithms():
         assert f"| {name} | {methods[name]['episodes_per_iteration']} |" in table
+
+
+def test_a_negative_helicopter_runs_is_refused_in_one_line(capsys):
+    from offer.cli import main
+
+    assert main(["bench", "--helicopter-runs", "-1"]) == 2
+    err = capsys.readouterr().err
+    assert err == "offer: error: --helicopter-runs must be >= 0, got -1\n", err

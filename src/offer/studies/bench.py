@@ -496,7 +496,7 @@ def run_benchmark(
         mlp_rows.append(bench_mlp_isolated(config.replace(primary=primary), mlp_r, log=log))
         row = mlp_rows[-1]
         log(f"  {row['policy']} {primary} runs {mlp_r:>4}: {row['env_steps_per_s']:.3g} steps/s")
-    helicopter = bench_helicopter() if helicopter_runs else {}
+    helicopter = bench_helicopter(helicopter_runs) if helicopter_runs else {}
     if helicopter:
         log(
             f"  helicopter-gust runs {helicopter['runs']}: {helicopter['env_steps_per_s']:.3g} "
