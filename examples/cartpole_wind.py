@@ -2,8 +2,10 @@
 
 A steady horizontal wind pushes the cart for the whole episode: ``WIND * w`` newtons with
 w ~ Normal(0, 1), unobserved (the policy must infer it from how the cart drifts). The cart's
-own push is 10 N, so a wind within 2 std (5 N) can be held, a wind beyond about 3.5 std
-(8.75 N) cannot, and in between it takes a policy that has learned to lean against it. A fall
+own push is 10 N: a wind within 2 std (5 N) is held by a policy that balances in calm air,
+a wind beyond about 3.5 std (8.75 N) made every policy we trained fall (the cart can only
+cancel it by pushing one way 94% of the time), and in between it takes a policy that has
+learned to lean against it. A fall
 costs the steps it lost (500 - t). A policy that balances in calm and moderate wind has an
 expected penalty made almost wholly of the strong winds of the tails (|w| > 2 std: 4.6% of
 episodes), which makes the tail a *significant* rare event of a continuous variable: PG sees

@@ -58,6 +58,9 @@ def test_the_task_draws_the_wind_from_a_standard_normal_and_falls_cost_the_lost_
     assert task.name == "cartpole-wind" and task.envvars.names == ("wind",)
     member = task.envvars.members["wind"]
     assert (member.mean, member.std) == (0.0, 1.0)
+    for w in (-1.5, 0.0, 2.0):  # z reaches the dynamics as WIND newtons per std
+        state = task.env.reset(jax.random.key(1), jnp.array([w]))
+        assert float(state.params.wind) == pytest.approx(example.WIND * w)
     step = type("Step", (), {})()
     step.params = example.WindyCartPole().default_params
     step.done = jnp.array([True, True, False])

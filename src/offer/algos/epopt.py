@@ -1,5 +1,7 @@
 """EPOpt-eps (Rajeswaran, Ghotra, Ravindran & Levine, ICLR 2017): policy gradient on the worst
-eps of each batch, an estimate of the gradient of CVaR_eps of the episode's penalty under p.
+eps of each batch: EPOpt's surrogate for the gradient of CVaR_eps of the episode's penalty under
+p (with a critic fitted on all N episodes rather than the tail's VaR as baseline, the step is not
+an unbiased estimate of that gradient, Tamar et al. 2015; as in EPOpt's own code).
 
 Each iteration draws N = ``config.batch_size`` episodes with z ~ p (psi is p's parameters and is
 never updated) and keeps the k = floor(eps N) with the highest episode penalties,

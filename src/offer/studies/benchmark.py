@@ -468,7 +468,8 @@ def _reading(eval_episodes: int | None, n_eval: list[int]) -> list[str]:
         "threshold at some evaluation point during training, and the median over all runs of "
         "the environment steps (of training episodes) until the first such point, a run that "
         "never reached it counting as infinitely many ('never' unless more than half did). "
-        "*Wall s*: the training time of all of a method's runs (vmapped together), the seeds' "
+        "*Wall s*: the wall time of training all of a method's runs (vmapped together; "
+        "compilation, evaluations and checkpoints included), the seeds' "
         "cells added.",
         "",
         f"**Ranking rule.** Per task the best method has the lowest mean; another is within "
