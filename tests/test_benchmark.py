@@ -15,7 +15,15 @@ import pytest
 from offer.cli import main
 from offer.core.algorithm import algorithms
 from offer.experiment.sweep.local import cell_configs, load_spec, split_entry
-from offer.studies.benchmark import difference, ranking, steps_text, steps_to
+from offer.studies.benchmark import (
+    Method,
+    at_steps,
+    difference,
+    equal_steps,
+    ranking,
+    steps_text,
+    steps_to,
+)
 from offer.tasks.loading import load_task
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -124,13 +132,15 @@ def test_the_benchmark_runs_end_to_end_at_a_tiny_budget(tmp_path, capsys):
     assert main(["benchmark", str(out), "--out", str(report_dir)]) == 0
     text = (report_dir / "report.md").read_text()
     assert "| task | best: expected penalty | within 2 s.e. | best: CVaR_0.1 |" in text
+    assert "| best at equal env steps | within 2 s.e. |" in text
     assert "A reduced budget" in text and "Equal budgets" in text
     for task in TINY_TASKS:
         assert f"## {task}" in text and (report_dir / f"{task}.png").stat().st_size > 10_000
         section = text.split(f"## {task}")[1].split("\n## ")[0]
         for method in methods:
-            assert sum(line.startswith(f"| {method} |") for line in section.splitlines()) == 2
+            assert sum(line.startswith(f"| {method} |") for line in section.splitlines()) == 3
         assert "| CVaR_0.1 |" in section and "| expected penalty − best |" in section
+        assert "At equal environment steps: " in section
     assert '"robot-arm" = 20' in text  # the spec, and the arm's threshold from it
     assert "Threshold: an evaluated penalty of 20 or less (the spec's [thresholds])" in text
     with open(report_dir / "runs.csv") as f:
@@ -146,3 +156,15 @@ def test_the_benchmark_runs_end_to_end_at_a_tiny_budget(tmp_path, capsys):
     for r in rows:  # CVaR_0.1 is a mean over the worst tenth: never below the mean
         assert math.isfinite(float(r["cvar_0.1"]))
         assert float(r["cvar_0.1"]) >= float(r["penalty"]) * (1 - 1e-6)
+
+
+def test_equal_steps_is_the_fewest_final_steps_and_each_run_is_read_at_its_last_point_below():
+    penalty = np.array([[9.0, 7.0, 5.0, 3.0], [8.0, 6.0, 4.0, 2.0]])
+    steps = np.array([[0.0, 10.0, 20.0, 30.0], [0.0, 5.0, 50.0, 60.0]])
+    np.testing.assert_array_equal(at_steps(penalty, steps, 20.0), [5.0, 6.0])  # 20 <= 20; 5
+    np.testing.assert_array_equal(at_steps(penalty, steps, 4.9), [9.0, 8.0])  # the start
+    np.testing.assert_array_equal(at_steps(penalty, steps, 1e9), [3.0, 2.0])  # the end
+    a, b = Method("t", "t", "a"), Method("t", "t", "b")
+    a.curve_steps = list(steps)
+    b.curve_steps = [np.array([0.0, 7.0, 25.0, 26.0])]
+    assert equal_steps([a, b]) == 26.0  # b's only run ends first; a's runs end at 30 and 60

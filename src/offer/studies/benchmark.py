@@ -126,6 +126,20 @@ def steps_to(penalty: np.ndarray, steps: np.ndarray, threshold: float) -> np.nda
     return np.where(reached.any(axis=1), at, np.inf)
 
 
+def equal_steps(methods: list[Method]) -> float:
+    """The largest environment-step count that every run of every method reached: the fewest
+    steps any run took over its whole budget of episodes."""
+    return float(min(np.stack(m.curve_steps)[:, -1].min() for m in methods))
+
+
+def at_steps(penalty: np.ndarray, steps: np.ndarray, s: float) -> np.ndarray:
+    """Per run (rows): the evaluated penalty at its last evaluation point at or below ``s``
+    environment steps (the curves start at 0 steps, before training, so there is one)."""
+    steps = np.asarray(steps, float)
+    last = np.sum(steps <= s, axis=1) - 1
+    return np.take_along_axis(np.asarray(penalty, float), last[:, None], axis=1)[:, 0]
+
+
 def default_threshold(methods: list[Method]) -> float:
     """A task's threshold where the spec gives none: halfway between the mean penalty before
     training (every method's runs) and the best method's final mean."""
@@ -305,8 +319,9 @@ def _row(cells: list[str]) -> str:
 
 def task_tables(
     methods: list[Method], threshold: float, how: str
-) -> tuple[list[str], dict[str, Rank], dict[str, Rank], dict[str, np.ndarray]]:
-    """One task's table lines (values, then ranking), its two rankings and steps to threshold."""
+) -> tuple[list[str], dict[str, Rank], dict[str, Rank], dict[str, np.ndarray], dict[str, Rank]]:
+    """One task's table lines (values, then the rankings), its rankings on expected penalty and
+    CVaR, its steps to threshold, and its ranking at equal environment steps."""
     columns = breakdown(methods[0].columns)
     keys = {m.method: m.keys for m in methods}
     reach = {
@@ -315,6 +330,12 @@ def task_tables(
     }
     on_penalty = ranking({m.method: m.array("penalty") for m in methods}, keys)
     on_cvar = ranking({m.method: m.array("cvar") for m in methods}, keys)
+    s_equal = equal_steps(methods)
+    early = {
+        m.method: at_steps(np.stack(m.curve_penalty), np.stack(m.curve_steps), s_equal)
+        for m in methods
+    }
+    on_steps = ranking(early, keys)
     head = ["method", "runs", "expected penalty", *map(shown_name, columns), CVAR_LABEL]
     head += [f"reached {_number(threshold)}", "episodes / run", "env steps / run", "wall s"]
     lines = [
@@ -342,7 +363,19 @@ def task_tables(
     for m in methods:
         a, b = on_penalty.get(m.method), on_cvar.get(m.method)
         lines.append(_row([m.method, _diff(a), _verdict(a), _diff(b), _verdict(b)]))
-    return lines, on_penalty, on_cvar, reach
+    lines += [
+        "",
+        f"At equal environment steps: {s_equal:,.0f} per run, the most that every run of every "
+        "method reached; each run's evaluated penalty at its last evaluation point at or below "
+        "it (its training curve, not the final policy's evaluation).",
+        "",
+        _row(["method", f"penalty at {steps_text(s_equal)} steps", "− best", within]),
+        "|---|---|---|---|",
+    ]
+    for m in methods:
+        c = on_steps.get(m.method)
+        lines.append(_row([m.method, _with_median(early[m.method]), _diff(c), _verdict(c)]))
+    return lines, on_penalty, on_cvar, reach, on_steps
 
 
 def figure_of(methods: list[Method], threshold: float) -> Figure:
@@ -477,7 +510,9 @@ def _reading(eval_episodes: int | None, n_eval: list[int]) -> list[str]:
         "errors of that difference. Runs with the same seed and run index share their run key "
         "(starting policy and evaluation keys), so the s.e. is that of the paired per-run "
         "differences; methods whose runs differ are compared unpaired (sqrt(se_a² + se_b²)), "
-        "marked so.",
+        "marked so. Episodes are ragged, so the rule is also applied at equal environment "
+        "steps: at the most steps that every run of every method of the task reached, to each "
+        "run's evaluated penalty at its last evaluation point at or below that count.",
     ]
 
 
@@ -522,8 +557,18 @@ def report(
         "",
         *_reading(eval_episodes, sorted({m.eval_episodes for m in methods})),
         "",
-        _row(["task", "best: expected penalty", within, f"best: {CVAR_LABEL}", within]),
-        "|---|---|---|---|---|",
+        _row(
+            [
+                "task",
+                "best: expected penalty",
+                within,
+                f"best: {CVAR_LABEL}",
+                within,
+                "best at equal env steps",
+                within,
+            ]
+        ),
+        "|---|---|---|---|---|---|---|",
     ]
     sections: list[str] = []
     records: list[dict[str, Any]] = []
@@ -537,11 +582,20 @@ def report(
             else "none in the spec's [thresholds]: halfway from the mean penalty before training "
             "to the best final mean"
         )
-        table, on_penalty, on_cvar, reach = task_tables(mine, threshold, how)
+        table, on_penalty, on_cvar, reach, on_steps = task_tables(mine, threshold, how)
         name = mine[0].name
         paths[name] = out / f"{_slug(name)}.png"
         figure_of(mine, threshold).savefig(paths[name], dpi=110)
-        lines.append(_row([name, *_best_and_within(on_penalty), *_best_and_within(on_cvar)]))
+        lines.append(
+            _row(
+                [
+                    name,
+                    *_best_and_within(on_penalty),
+                    *_best_and_within(on_cvar),
+                    *_best_and_within(on_steps),
+                ]
+            )
+        )
         heading = f"## {name}" + (f" — `{task}`" if task != name else "")
         sections += [heading, "", f"![{name}]({paths[name].name})", "", *table, ""]
         records += _csv_rows(name, mine, reach, threshold)
