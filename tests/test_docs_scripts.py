@@ -212,3 +212,21 @@ def test_robust_rows_from_a_report(tmp_path, monkeypatch):
     ]
     saved = curves_of_results(tmp_path / "panel-a" / "robust")["offer"].penalty[:, -1]
     np.testing.assert_allclose(rows[2]["penalty"], saved)
+
+
+def test_the_wind_pages_significance_table_is_the_scripts_output_on_the_benchmark():
+    """``python docs/example-cartpole-wind/significance.py docs/benchmark/runs.csv`` prints the
+    table that the page shows, row for row, and each method's part from the strong winds is the
+    p-weighted sum of its strata beyond 2 std, never more than the whole."""
+    pytest.importorskip("gymnax")
+    page = (DOCS / "example-cartpole-wind" / "README.md").read_text()
+    script = DOCS / "example-cartpole-wind" / "significance.py"
+    printed = run_script(script, str(DOCS / "benchmark" / "runs.csv")).splitlines()
+    rows = [line for line in printed if line.startswith("| ") and "---" not in line][1:]
+    assert len(rows) == 7 and printed[0] == "P(|w| > 2) = 0.0455"
+    for row in rows:
+        shown = row.replace("|w|", "\\|w\\|")
+        assert shown in page, row
+        cells = [c.strip() for c in row.strip("|").split("|")]
+        total, strong = float(cells[2].split(" ± ")[0]), float(cells[3])
+        assert 0 <= strong <= total * 1.001, row
