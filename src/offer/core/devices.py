@@ -30,6 +30,8 @@ def parallel_over_runs(
         return jax.jit(fn, donate_argnums=0), states
     mesh = Mesh(np.array(available[:n]), ("runs",))
     sharded = jax.shard_map(fn, mesh=mesh, in_specs=P("runs"), out_specs=P("runs"), check_vma=False)
-    return jax.jit(sharded, donate_argnums=0), jax.device_put(
-        states, NamedSharding(mesh, P("runs"))
+    # out_shardings too: XLA would replicate a zero-size leaf, which a compiled call then refuses
+    runs_axis = NamedSharding(mesh, P("runs"))
+    return jax.jit(sharded, donate_argnums=0, out_shardings=runs_axis), jax.device_put(
+        states, runs_axis
     )
