@@ -9,7 +9,16 @@ import numpy as np
 import pytest
 
 import offer
-from offer.core.rollout import BLOCK, Trajectory, blockwise, episode_noise, rollout_batch
+import offer.core.rollout as rollout_module
+from offer.core.rollout import (
+    BLOCK,
+    Trajectory,
+    block_steps,
+    blockwise,
+    episode_noise,
+    padded_steps,
+    rollout_batch,
+)
 from offer.policies import categorical_from_uniform
 
 
@@ -87,9 +96,68 @@ def test_the_noise_drawn_block_by_block_gives_the_up_front_trajectories_bit_for_
     roll = jax.jit(rollout_batch, static_argnums=1)
     blocks, whole = roll(keys, task, theta, z), roll(keys, up_front, theta, z)
     lengths = np.asarray(whole.mask).sum(axis=1)
-    assert len(set(lengths)) > 3 and lengths.max() > 3 * BLOCK  # ragged, over several blocks
+    block = block_steps(task.env.max_steps)
+    assert len(set(lengths)) > 3 and lengths.max() > 3 * block  # ragged, over several blocks
     for name, a, b in zip(Trajectory._fields, blocks, whole, strict=True):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b), err_msg=name)
+
+
+def test_a_cap_is_split_into_as_few_equal_blocks_as_cover_it():
+    for horizon in range(1, 2001):
+        block, padded = block_steps(horizon), padded_steps(horizon)
+        blocks = padded // block
+        assert padded % block == 0 and 1 <= block <= BLOCK
+        assert blocks == -(-horizon // BLOCK)  # no more blocks than BLOCK-long ones would take
+        assert 0 <= padded - horizon < blocks  # padding: less than a step per block
+        if horizon % BLOCK == 0:
+            assert block == BLOCK
+
+
+def _capped_tasks():
+    """Caps that are not a multiple of BLOCK: the arms' 30 steps (Gaussian noise, drawn up
+    front), with a wall flag and a wall position, and mountain car cut to 130 steps with a near
+    goal (softmax noise, drawn block by block); z ends some episodes early in each."""
+    arm, arm_continuous = offer.make("robot-arm"), offer.make("robot-arm-continuous")
+    car = offer.make("mountain-car-aliased")
+    params = dataclasses.replace(car.env.params, goal_position=-0.35, max_steps=130)
+    car = dataclasses.replace(car, env=dataclasses.replace(car.env, params=params))
+    return [
+        pytest.param(arm, lambda rng, n: rng.integers(2, size=n), False, id="robot-arm"),
+        pytest.param(
+            arm_continuous, lambda rng, n: rng.uniform(0.5, 1.5, n), False, id="arm-continuous"
+        ),
+        pytest.param(car, lambda rng, n: rng.integers(2, size=n), True, id="mountain-car-130"),
+    ]
+
+
+@pytest.mark.parametrize("task,walls,by_block", _capped_tasks())
+def test_how_the_cap_is_split_into_blocks_changes_no_number(task, walls, by_block, monkeypatch):
+    """The cap in the default blocks (the arms: 2 of 15), in blocks of at most 6 and of at most
+    30: the same trajectories bit for bit."""
+    rng = np.random.default_rng(3)
+    runs, cap = 16, task.env.max_steps
+    theta = jax.vmap(task.policy.init)(jax.random.split(jax.random.PRNGKey(4), runs))
+    theta = jax.tree.map(lambda t: t + 0.3 * rng.normal(size=t.shape).astype(t.dtype), theta)
+    keys = jax.random.split(jax.random.PRNGKey(5), runs)
+    z = jnp.asarray(walls(rng, runs)[:, None], jnp.float32)
+    out, sizes = {}, {}
+    for longest in (BLOCK, 6, 30):
+        monkeypatch.setattr(rollout_module, "BLOCK", longest)
+        sizes[longest] = block_steps(cap)
+        # a fresh function each time: jit's cache does not see the patched BLOCK
+        out[longest] = jax.jit(lambda k, th, z: rollout_batch(k, task, th, z))(keys, theta, z)
+    monkeypatch.undo()
+    assert len(set(sizes.values())) == 3  # three ways to split the cap
+    assert blockwise(task, keys[0]) == by_block
+    taken = np.asarray(out[BLOCK].mask) > 0
+    lengths = taken.sum(axis=1)
+    assert lengths.min() < sizes[BLOCK] and lengths.max() > sizes[BLOCK]  # ragged, early stop
+    for other in (6, 30):
+        for name, a, b in zip(Trajectory._fields, out[BLOCK], out[other], strict=True):
+            a, b = np.asarray(a), np.asarray(b)
+            if name in ("idx", "val", "action", "dist"):  # after the end: padding of no meaning
+                a, b = a[taken], b[taken]
+            np.testing.assert_array_equal(a, b, err_msg=f"{name}, blocks of at most {other}")
 
 
 def test_sample_action_is_categorical(key):

@@ -1,10 +1,11 @@
 """Sampling one trajectory with pi_theta and fixed environment variables z (Alg. 3 line 2).
 
-Speed (see ``offer bench``): the episode is stepped in blocks of ``BLOCK`` steps inside a while
-loop that stops once every episode of the batch (``rollout_batch``) has ended, instead of always
-padding to the cap. The policy's noise for every step is one draw from the episode's key
-(``policies/base.py``): a block at a time where the policy can draw a block alone with the same
-numbers (one uniform per step), else all of it up front.
+Speed (see ``offer bench``): the episode is stepped in equal blocks of at most ``BLOCK`` steps
+(``block_steps``) inside a while loop that stops once every episode of the batch
+(``rollout_batch``) has ended, instead of always padding to the cap. The policy's noise for every
+step is one draw from the episode's key (``policies/base.py``): a block at a time where the
+policy can draw a block alone with the same numbers (one uniform per step), else all of it up
+front.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ import jax.numpy as jnp
 
 from offer.core.task import Task, is_host, reset_env
 
-BLOCK = 25
+BLOCK = 25  # the longest block; a cap that is not a multiple of it is split into equal blocks
 
 
 class Trajectory(NamedTuple):
@@ -34,9 +35,17 @@ class Trajectory(NamedTuple):
     z: jax.Array  # float32[n_z] the episode's environment variables
 
 
+def block_steps(horizon: int) -> int:
+    """Steps per block: the cap split evenly into as few blocks of at most ``BLOCK`` as cover it
+    (a 30-step cap: 2 blocks of 15, not 25 + 25 with 20 steps stepped for nothing)."""
+    blocks = -(-horizon // BLOCK)
+    return -(-horizon // blocks)
+
+
 def padded_steps(horizon: int) -> int:
-    """The episode's cap rounded up to whole blocks."""
-    return -(-horizon // BLOCK) * BLOCK
+    """The episode's cap rounded up to whole blocks (by fewer steps than there are blocks)."""
+    block = block_steps(horizon)
+    return -(-horizon // block) * block
 
 
 def episode_keys(key: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
@@ -55,7 +64,8 @@ def episode_noise(
 
 def blockwise(task: Task, key_policy: jax.Array) -> bool:
     """Whether the policy draws its noise a block at a time (``Policy.noise_block``)."""
-    return jax.eval_shape(lambda k: task.policy.noise_block(k, 0, BLOCK), key_policy) is not None
+    block = block_steps(task.env.max_steps)
+    return jax.eval_shape(lambda k: task.policy.noise_block(k, 0, block), key_policy) is not None
 
 
 def rollout_batch(
@@ -77,17 +87,17 @@ def rollout_batch(
     batch = keys.shape[0]
     owner = jnp.arange(batch) if owner is None else owner
     key_reset, key_env, key_policy = jax.vmap(episode_keys)(keys)
-    n = padded_steps(horizon)
+    n, size = padded_steps(horizon), block_steps(horizon)
     if blockwise(task, key_policy[0]):
 
         def block_noise(b: jax.Array) -> jax.Array:
-            return jax.vmap(lambda k: policy.noise_block(k, b * BLOCK, BLOCK))(key_policy)
+            return jax.vmap(lambda k: policy.noise_block(k, b * size, size))(key_policy)
 
     else:
         noise = jax.vmap(lambda k: policy.noise(k, n))(key_policy)
 
         def block_noise(b: jax.Array) -> jax.Array:
-            return jax.lax.dynamic_slice_in_dim(noise, b * BLOCK, BLOCK, 1)
+            return jax.lax.dynamic_slice_in_dim(noise, b * size, size, 1)
 
     def step_one(state, t, noise_t, key_env_b, owner_b):
         idx, val = features(env.observation(state))
@@ -108,10 +118,10 @@ def rollout_batch(
     def block(carry):
         b, state, buffers = carry
         noise_b = jnp.swapaxes(block_noise(b), 0, 1)
-        (state, _), records = jax.lax.scan(step, (state, b * BLOCK), noise_b)
+        (state, _), records = jax.lax.scan(step, (state, b * size), noise_b)
         buffers = jax.tree.map(
             lambda buf, rec: jax.lax.dynamic_update_slice_in_dim(
-                buf, jnp.swapaxes(rec, 0, 1), b * BLOCK, 1
+                buf, jnp.swapaxes(rec, 0, 1), b * size, 1
             ),
             buffers,
             records,
@@ -120,7 +130,7 @@ def rollout_batch(
 
     def running(carry):
         b, state, _ = carry
-        return (b * BLOCK < horizon) & jnp.any(~state.done)
+        return (b * size < horizon) & jnp.any(~state.done)
 
     state = jax.vmap(lambda k, z: reset_env(env, task.envvars, k, z))(key_reset, z)
     zero = jnp.zeros((), jnp.int32)
