@@ -133,31 +133,44 @@ def _capped_tasks():
 @pytest.mark.parametrize("task,walls,by_block", _capped_tasks())
 def test_how_the_cap_is_split_into_blocks_changes_no_number(task, walls, by_block, monkeypatch):
     """The cap in the default blocks (the arms: 2 of 15), in blocks of at most 6 and of at most
-    30: the same trajectories bit for bit."""
+    30, and as before equal blocks (blocks of 25, the arms' noise drawn for 50 steps): the same
+    trajectories bit for bit."""
     rng = np.random.default_rng(3)
     runs, cap = 16, task.env.max_steps
     theta = jax.vmap(task.policy.init)(jax.random.split(jax.random.PRNGKey(4), runs))
     theta = jax.tree.map(lambda t: t + 0.3 * rng.normal(size=t.shape).astype(t.dtype), theta)
     keys = jax.random.split(jax.random.PRNGKey(5), runs)
     z = jnp.asarray(walls(rng, runs)[:, None], jnp.float32)
+    variants = {
+        "default": {},
+        "at most 6": {"BLOCK": 6},
+        "at most 30": {"BLOCK": 30},
+        "blocks of 25": {"block_steps": lambda horizon: min(horizon, BLOCK)},
+    }
     out, sizes = {}, {}
-    for longest in (BLOCK, 6, 30):
-        monkeypatch.setattr(rollout_module, "BLOCK", longest)
-        sizes[longest] = block_steps(cap)
-        # a fresh function each time: jit's cache does not see the patched BLOCK
-        out[longest] = jax.jit(lambda k, th, z: rollout_batch(k, task, th, z))(keys, theta, z)
-    monkeypatch.undo()
-    assert len(set(sizes.values())) == 3  # three ways to split the cap
+    for label, patches in variants.items():
+        for name, value in patches.items():
+            monkeypatch.setattr(rollout_module, name, value)
+        sizes[label] = rollout_module.block_steps(cap)
+
+        def roll(k, th, z):  # a fresh function each time: jit's cache would keep the first trace
+            return rollout_batch(k, task, th, z)
+
+        assert f"length={sizes[label]}" in str(jax.make_jaxpr(roll)(keys, theta, z)), label
+        out[label] = jax.jit(roll)(keys, theta, z)
+        monkeypatch.undo()
+    assert len(set(sizes.values())) == 4  # four ways to split the cap
+    assert rollout_module.padded_steps(cap) < -(-cap // BLOCK) * BLOCK  # less padding than before
     assert blockwise(task, keys[0]) == by_block
-    taken = np.asarray(out[BLOCK].mask) > 0
+    taken = np.asarray(out["default"].mask) > 0
     lengths = taken.sum(axis=1)
-    assert lengths.min() < sizes[BLOCK] and lengths.max() > sizes[BLOCK]  # ragged, early stop
-    for other in (6, 30):
-        for name, a, b in zip(Trajectory._fields, out[BLOCK], out[other], strict=True):
+    assert lengths.min() < sizes["default"] < lengths.max()  # ragged: the loop stops early
+    for label in list(variants)[1:]:
+        for name, a, b in zip(Trajectory._fields, out["default"], out[label], strict=True):
             a, b = np.asarray(a), np.asarray(b)
             if name in ("idx", "val", "action", "dist"):  # after the end: padding of no meaning
                 a, b = a[taken], b[taken]
-            np.testing.assert_array_equal(a, b, err_msg=f"{name}, blocks of at most {other}")
+            np.testing.assert_array_equal(a, b, err_msg=f"{name}, {label}")
 
 
 def test_sample_action_is_categorical(key):

@@ -17,7 +17,7 @@ import jax.numpy as jnp
 
 from offer.core.task import Task, is_host, reset_env
 
-BLOCK = 25  # the longest block; a cap that is not a multiple of it is split into equal blocks
+BLOCK = 25  # the longest block; other caps are split evenly (30 steps: 2 of 15, not 25 + 25)
 
 
 class Trajectory(NamedTuple):
@@ -36,8 +36,7 @@ class Trajectory(NamedTuple):
 
 
 def block_steps(horizon: int) -> int:
-    """Steps per block: the cap split evenly into as few blocks of at most ``BLOCK`` as cover it
-    (a 30-step cap: 2 blocks of 15, not 25 + 25 with 20 steps stepped for nothing)."""
+    """Steps per block: the cap split evenly into as few blocks of at most ``BLOCK`` as cover it."""
     blocks = -(-horizon // BLOCK)
     return -(-horizon // blocks)
 
