@@ -42,13 +42,14 @@ def uniform_block(key: jax.Array, start: jax.Array | int, steps: int) -> jax.Arr
     threefry, which hashes element i from counter i alone, with float32 uniforms; elsewhere
     (another generator, a typed key, x64) the answer is None (tests/test_policies.py).
     """
-    if not (
+    reproducible = (
         not jax.config.jax_enable_x64
         and getattr(jax.config, "jax_threefry_partitionable", True)
         and getattr(jax.config, "jax_default_prng_impl", "threefry2x32") == "threefry2x32"
         and key.dtype == jnp.uint32
         and key.shape == (2,)
-    ):
+    )
+    if not reproducible:
         return None
     counter = (start + jnp.arange(steps)).astype(jnp.uint32)
     high, low = threefry2x32_p.bind(key[0], key[1], jnp.zeros_like(counter), counter)
