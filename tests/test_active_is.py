@@ -10,7 +10,6 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 import pytest
-from tests.test_secondary import EV, SEEDS
 
 import offer
 from offer.algos.active_is import ACTIVE_IS
@@ -18,6 +17,8 @@ from offer.algos.offer import OFFER
 from offer.core.algorithm import with_algorithm
 from offer.core.defensive import log_f_defensive
 from offer.envvars import Bernoulli, Beta, Categorical, Normal, Product, Uncontrolled
+from testkit.gradients import episode_gradient, returns_to_go
+from testkit.rare_flag import EV, SEEDS
 
 LAM = 0.1
 CONFIG = offer.Config().replace(algo="active-is", defensive=LAM)
@@ -120,8 +121,6 @@ def test_weighted_policy_gradient_is_unbiased_on_mountain_car(aliased):
     strata's pilot directions and random ones, and the unweighted mean does not."""
     import dataclasses
 
-    from tests.test_unbiased import _gradient, _returns_to_go
-
     from offer.envs import MountainCar, MountainCarParams
 
     n = 2000
@@ -133,13 +132,13 @@ def test_weighted_policy_gradient_is_unbiased_on_mountain_car(aliased):
     strata = ev.strata()
     baseline = jnp.stack(
         [
-            jax.vmap(lambda k, z=z: _returns_to_go(task, theta, k, jnp.asarray(z)))(
+            jax.vmap(lambda k, z=z: returns_to_go(task, theta, k, jnp.asarray(z)))(
                 jax.random.split(jax.random.PRNGKey(30 + s), 200)
             ).mean(0)
             for s, z in enumerate(strata)
         ]
     )
-    grad = jax.jit(jax.vmap(lambda k, z: _gradient(task, theta, baseline, k, z)))
+    grad = jax.jit(jax.vmap(lambda k, z: episode_gradient(task, theta, baseline, k, z)))
 
     def at(z, count, seed):
         keys = jax.random.split(jax.random.PRNGKey(seed), count)

@@ -65,7 +65,7 @@ def test_loaded_policy_acts_like_the_task_policy(arm_results):
 
 @pytest.mark.slow
 def test_a_task_file_is_loaded_from_the_record(tmp_path):
-    spec = "tests.test_user_tasks:walk_task"
+    spec = "testkit.user_tasks:walk_task"
     out = tmp_path / "walk"
     assert main(["run", spec, *ARGS, "--out", str(out)]) == 0
     policy = offer.load_policy(out, "pg", 1)

@@ -8,6 +8,7 @@ import pytest
 import offer
 from offer import load_results
 from offer.cli import main
+from testkit.results import RANGES, synthetic_results
 
 FAST = ["--runs", "2", "--episodes", "20", "--eval-every", "10", "--eval-episodes", "2"]
 
@@ -295,9 +296,8 @@ def test_resume_names_what_it_was_given_once(tmp_path, capsys):
 
 
 def test_plot_says_the_name_it_writes(tmp_path, capsys):
-    from tests.test_plots import RANGES, _results
 
-    out = _results(tmp_path / "res", RANGES["one decade (700..900)"])
+    out = synthetic_results(tmp_path / "res", RANGES["one decade (700..900)"])
     capsys.readouterr()
     assert main(["plot", str(out), "--out", str(tmp_path / "fig")]) == 0
     said = capsys.readouterr().out.strip()

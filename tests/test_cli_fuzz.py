@@ -62,7 +62,7 @@ def values(good: list[str], bad: list[str]) -> st.SearchStrategy[str]:
     return st.sampled_from(good * 6 + bad)
 
 
-GOOD_TASKS = ["robot-arm", "tests.test_user_tasks:walk_task"]
+GOOD_TASKS = ["robot-arm", "testkit.user_tasks:walk_task"]
 TASKS = GOOD_TASKS * 6 + ["no-such-task", "x.py:f", ":", ""]
 FLAGS = {
     "--algo": values(
@@ -186,7 +186,7 @@ CONFIG_FIELDS = {  # Config fields (core/config.py) and good values that keep tr
 NEAR = {"family": "bernoulli", "p": 0.3}
 RECORD_VALUES = {  # field: (good values, bad values beyond NASTY)
     "task": (["robot-arm"], ["no-such-task", "x.py:f", ":", ["robot-arm"]]),
-    "task_spec": (["robot-arm", "tests.test_user_tasks:walk_task"], ["no.such:thing", "a:b:c"]),
+    "task_spec": (["robot-arm", "testkit.user_tasks:walk_task"], ["no.such:thing", "a:b:c"]),
     "runs": ([1, 2], [2**32, "2", [1], {"n": 1}]),
     "seed": ([0, 3], [2**32, 2**32 - 1, "0", [0]]),
     "envvars": (

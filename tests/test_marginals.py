@@ -6,7 +6,6 @@ import json
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from tests.test_user_tasks import Dock, NamedDock
 
 import offer
 from offer.cli.common import penalties
@@ -16,6 +15,7 @@ from offer.experiment.results import marginals
 from offer.experiment.saved import evaluate_saved
 from offer.features import Linear
 from offer.policies import LinearSoftmax
+from testkit.user_tasks import Dock, NamedDock
 
 
 def _by_hand(ev: Product, penalty: np.ndarray) -> dict[str, float]:

@@ -6,18 +6,18 @@ import warnings
 
 import numpy as np
 import pytest
-from tests.test_plots import RANGES, _results
 
 from offer.cli import main
 from offer.experiment import manifest
 from offer.experiment.plots import figure_of, plot_results, seen_mean
 from offer.experiment.results import RESULT_FILES, NotResultsError, load_results
 from offer.experiment.saved import task_of
+from testkit.results import RANGES, synthetic_results
 
 
 @pytest.fixture
 def results(tmp_path):
-    return _results(tmp_path / "r", RANGES["one decade (700..900)"])
+    return synthetic_results(tmp_path / "r", RANGES["one decade (700..900)"])
 
 
 def damage(out, name: str, text: str) -> None:

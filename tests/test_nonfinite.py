@@ -9,6 +9,7 @@ from offer.core.train import Snapshot
 from offer.errors import NonFiniteError
 from offer.experiment.checkpoint import CheckpointStore
 from offer.experiment.run import check_finite
+from testkit.user_tasks import Walk, walk_task
 
 
 def test_an_absurd_step_size_stops_with_one_line(tmp_path, capsys):
@@ -28,7 +29,6 @@ def test_a_task_whose_penalty_is_nan_is_named(tmp_path, capsys):
     """A user's task whose penalty is NaN in its rare event: the message names the penalty
     (not the step size), and nothing non-finite is taken for results."""
     import jax.numpy as jnp
-    from tests.test_user_tasks import Walk, walk_task
 
     class NanWalk(Walk):
         def step(self, key, state, action):

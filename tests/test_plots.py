@@ -11,56 +11,15 @@ import numpy as np
 import pytest
 from matplotlib.colors import to_rgba
 
-import offer
-from offer.core.train import Curves
 from offer.experiment.plots import colours_of, figure_of, penalty_scale, plot_results
-from offer.experiment.results import load_results, save_results
+from offer.experiment.results import load_results
 from offer.experiment.sweep import compare as compare_mod
 from offer.experiment.sweep.local import INDEX, Cell
+from testkit.results import RANGES, synthetic_results
 
-RUNS, POINTS = 4, 3
 TASK_FILE = "exp/tasks.py:make"  # a task given as a file: its cells' names hold a hash
 NAMES = {"offer": "OFFER", "pg": "PG baseline", "ac": "ac"}  # as the figure's labels name them
 DIGEST = hashlib.sha1(TASK_FILE.encode()).hexdigest()[:6]
-
-# final and intermediate penalties of every run: (runs, points), all within the named range
-RANGES = {
-    "one decade (700..900)": np.linspace(700.0, 900.0, RUNS * POINTS).reshape(RUNS, POINTS),
-    "constant (5)": np.full((RUNS, POINTS), 5.0),
-    "zeros (0 and 3)": np.resize([0.0, 3.0, 3.0], (RUNS, POINTS)),
-    "negative (-20..-5)": np.linspace(-20.0, -5.0, RUNS * POINTS).reshape(RUNS, POINTS),
-    "0..1e5": np.resize([0.0, 1.0, 10.0, 100.0, 1e3, 1e4, 1e5], (RUNS, POINTS)),
-    "large (5e6..9e6)": np.linspace(5e6, 9e6, RUNS * POINTS).reshape(RUNS, POINTS),
-}
-
-
-def _curves(algo: str, penalty: np.ndarray) -> Curves:
-    episode = np.arange(POINTS) * 10
-    return Curves(
-        algo=algo,
-        episode=episode,
-        env_steps=np.tile(episode * 30, (RUNS, 1)),
-        penalty=penalty,
-        penalty_strata=np.stack([penalty, penalty[::-1]], axis=-1),  # the same range
-        eval_se=np.ones((RUNS, POINTS)),
-        q=np.full((RUNS, POINTS, 1), 0.3),
-        fstar=np.full((RUNS, POINTS, 1), 0.25),
-    )
-
-
-def _results(out, penalty, algos=("offer", "pg"), seed=0):
-    """A results directory of the robot arm's layout (strata far and near, q near)."""
-    arm = offer.make("robot-arm")
-    config = {
-        "configs": [{"episodes": int((POINTS - 1) * 10)}],
-        "envvars": arm.envvars.describe(),
-        "seed": seed,
-        "wall_time_s": dict.fromkeys(algos, 1.0),
-    }
-    # each algorithm its own permutation of the runs: the same range, different curves
-    rng = np.random.default_rng(seed)
-    curves = [_curves(a, penalty[rng.permutation(RUNS)]) for a in algos]
-    return save_results(out, arm, config, curves)
 
 
 def labelled_ticks(axis) -> list[str]:
@@ -95,7 +54,7 @@ def _check_penalty_axis(ax, axis_name="y"):
 
 @pytest.mark.parametrize("name", list(RANGES))
 def test_every_penalty_axis_of_the_results_figure_has_labelled_ticks(tmp_path, name):
-    out = _results(tmp_path / "r", RANGES[name])
+    out = synthetic_results(tmp_path / "r", RANGES[name])
     fig = figure_of(load_results(out))
     fig.draw_without_rendering()
     ax_curve, ax_q, ax_runs = fig.axes
@@ -138,7 +97,7 @@ def _sweep(root, penalties, algos=("offer", "pg")):
         for seed in (0, 1):
             cell = Cell(TASK_FILE, seed, {"alpha": alpha})
             assert DIGEST in cell.name
-            _results(root / cell.name, penalties + 10.0 * k, algos, seed)
+            synthetic_results(root / cell.name, penalties + 10.0 * k, algos, seed)
             cells[cell.name] = {
                 "task": TASK_FILE,
                 "seed": seed,
@@ -220,7 +179,8 @@ def test_compare_table_writes_fmt_numbers_and_medians(tmp_path):
 
 def test_compare_labels_a_results_directory_by_its_name(tmp_path):
     penalty = RANGES["one decade (700..900)"]
-    dirs = [_results(tmp_path / name, penalty, seed=seed) for name, seed in (("a", 0), ("b", 1))]
+    named = (("a", 0), ("b", 1))
+    dirs = [synthetic_results(tmp_path / name, penalty, seed=seed) for name, seed in named]
     rows = compare_mod.rows_of(dirs)
     assert sorted(compare_mod.labels_of(rows)) == [
         "a (OFFER)",

@@ -11,6 +11,7 @@ from offer.core.train import Curves
 from offer.experiment.results import curves_of_results, save_results
 from offer.experiment.stats import fmt, mean_se
 from offer.studies.reproduce import _arm_claims, _arm_extras, _fixed_point, _summary_rows
+from testkit.results import RANGES, synthetic_results
 
 RUNS = 10
 EPISODES = np.array([0, 250, 500])
@@ -116,12 +117,11 @@ def test_forgetting_table_counts_the_lost_run(arm, loaded, tmp_path):
 def test_a_damaged_curves_csv_is_refused_by_load_results_and_plot_in_one_line(
     tmp_path, capsys, damage
 ):
-    from tests.test_plots import RANGES, _results
 
     from offer.cli import main
     from offer.experiment.results import NotResultsError, load_results
 
-    out = _results(tmp_path / "res", RANGES["one decade (700..900)"])
+    out = synthetic_results(tmp_path / "res", RANGES["one decade (700..900)"])
     text = (out / "curves.csv").read_text()
     lines = text.splitlines(keepends=True)
     cut = {

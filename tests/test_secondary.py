@@ -20,9 +20,7 @@ from offer.core.secondary import (
     trace_cov_grad,
 )
 from offer.envvars import Bernoulli, Categorical, Normal, Product, importance_weight
-
-EV = Product(rare=Bernoulli(0.01))
-SEEDS = 32
+from testkit.rare_flag import EV, SEEDS
 
 
 def _run(key, init, ratio, learning_rate, steps, q_min=1e-3):

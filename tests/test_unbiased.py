@@ -10,27 +10,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from jax.flatten_util import ravel_pytree
 
-from offer.core.critics import critic_reinforce
-from offer.core.primary import gradient_and_hessian
-from offer.core.rollout import rollout
 from offer.envs import MountainCar, MountainCarParams
 from offer.envvars import importance_weight
 from offer.tasks.mlp import with_mlp
+from testkit.gradients import episode_gradient, returns_to_go
 
 N = 6000
-
-
-def _gradient(task, theta, baseline, key, z):
-    traj = rollout(key, task, theta, z)
-    u, q = critic_reinforce(traj, baseline[task.envvars.stratum_index(z)], 1.0)
-    return ravel_pytree(gradient_and_hessian(task.policy, theta, traj, u, q, 1.0, None)[0])[0]
-
-
-def _returns_to_go(task, theta, key, z):
-    traj = rollout(key, task, theta, z)
-    return critic_reinforce(traj, jnp.zeros(traj.mask.shape), 1.0)[1]
 
 
 @pytest.mark.slow
@@ -50,13 +36,13 @@ def test_weighted_gradient_is_unbiased(aliased, policy):
     # a baseline per stratum (independent pilot episodes) keeps the estimates' noise down
     baseline = jnp.stack(
         [
-            jax.vmap(lambda k, z=z: _returns_to_go(task, theta, k, jnp.asarray(z)))(
+            jax.vmap(lambda k, z=z: returns_to_go(task, theta, k, jnp.asarray(z)))(
                 jax.random.split(jax.random.PRNGKey(30 + s), 500)
             ).mean(0)
             for s, z in enumerate(strata)
         ]
     )
-    grad = jax.jit(jax.vmap(lambda k, z: _gradient(task, theta, baseline, k, z)))
+    grad = jax.jit(jax.vmap(lambda k, z: episode_gradient(task, theta, baseline, k, z)))
 
     # exact combination over the strata, each estimated with z fixed
     per_stratum = [
@@ -109,13 +95,13 @@ def test_weighted_gradient_is_unbiased_under_a_continuous_proposal():
     # a baseline per quadrature cell (independent pilot episodes) keeps the noise down
     baseline = jnp.stack(
         [
-            jax.vmap(lambda k, z=z: _returns_to_go(task, theta, k, jnp.asarray(z)))(
+            jax.vmap(lambda k, z=z: returns_to_go(task, theta, k, jnp.asarray(z)))(
                 jax.random.split(jax.random.PRNGKey(50 + s), 300)
             ).mean(0)
             for s, z in enumerate(ev.strata())
         ]
     )
-    grad = jax.jit(jax.vmap(lambda k, z: _gradient(task, theta, baseline, k, z)))
+    grad = jax.jit(jax.vmap(lambda k, z: episode_gradient(task, theta, baseline, k, z)))
     n_p, n_f = 40000, 20000
 
     def draw(psi, n, seed):

@@ -5,7 +5,6 @@ import re
 import textwrap
 from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -14,45 +13,10 @@ import pytest
 
 import offer
 from offer.cli import main
-from offer.envvars import Bernoulli, Categorical, Normal, Product
+from offer.envvars import Bernoulli
 from offer.features import Linear
 from offer.policies import LinearSoftmax
-
-
-class S(NamedTuple):
-    x: jax.Array
-    z: jax.Array
-    done: jax.Array
-
-
-@dataclass(frozen=True)
-class Walk:
-    """A 1-D walk to the right; the rare flag doubles the cost per step."""
-
-    max_steps: int = 20
-
-    def reset(self, key, z):
-        return S(jnp.zeros((1,)), z, jnp.array(False))
-
-    def step(self, key, state, action):
-        x = state.x + (action - 0.5)
-        done = x[0] >= 3.0
-        return S(x, state.z, done), 1.0 + state.z["rare"], done
-
-    def observation(self, state):
-        return state.x
-
-
-def walk_task(env=None, **changes) -> offer.Task:
-    features = Linear((0.0,), (3.0,))
-    parts = {
-        "name": "walk",
-        "env": env or Walk(),
-        "envvars": Product(rare=Bernoulli(0.1)),
-        "features": features,
-        "policy": LinearSoftmax(features.dim, 2),
-    }
-    return offer.Task(**{**parts, **changes})
+from testkit.user_tasks import Dock, NamedDock, S, Walk, dock_task, walk_task
 
 
 def test_a_plain_jax_task_trains():
@@ -116,7 +80,7 @@ def test_features_and_policy_must_agree():
 
 
 TASK_FILE = """
-    from tests.test_user_tasks import walk_task
+    from testkit.user_tasks import walk_task
 
     def make_task():
         return walk_task()
@@ -141,7 +105,7 @@ def task_file(tmp_path, monkeypatch):
 
 def test_load_from_a_file_and_a_module(task_file):
     assert offer.load_task(f"{task_file}:make_task").name == "walk"
-    assert offer.load_task("tests.test_user_tasks:walk_task").name == "walk"
+    assert offer.load_task("testkit.user_tasks:walk_task").name == "walk"
     assert offer.load_task("robot-arm").name == "robot-arm"
 
 
@@ -196,7 +160,7 @@ def test_entry_point_tasks_are_listed_and_made(monkeypatch, capsys):
 
     tasks_module = sys.modules["offer.tasks.loading"]
 
-    ep = EntryPoint("walk-plugin", "tests.test_user_tasks:walk_task", "offer.tasks")
+    ep = EntryPoint("walk-plugin", "testkit.user_tasks:walk_task", "offer.tasks")
     monkeypatch.setattr(tasks_module, "entry_points", lambda group: [ep])
     assert "walk-plugin" in offer.tasks()
     assert offer.make("walk-plugin").name == "walk"
@@ -237,7 +201,7 @@ def test_features_must_return_a_pair():
 
 
 def test_a_task_file_may_import_its_siblings(tmp_path):
-    (tmp_path / "sibling_env_xyz.py").write_text("from tests.test_user_tasks import walk_task\n")
+    (tmp_path / "sibling_env_xyz.py").write_text("from testkit.user_tasks import walk_task\n")
     path = tmp_path / "uses_sibling.py"
     path.write_text(
         "def make_task():\n    import sibling_env_xyz\n    return sibling_env_xyz.walk_task()\n"
@@ -248,37 +212,6 @@ def test_a_task_file_may_import_its_siblings(tmp_path):
 def test_replace_keeps_validating():
     with pytest.raises(offer.TaskError):
         replace(walk_task(), env=VectorPenalty())
-
-
-class Dock(NamedTuple):
-    z: dict
-    done: jax.Array
-
-
-@dataclass(frozen=True)
-class NamedDock:
-    """One step whose penalty reads every variable by name: 100 ice + 10 berth + wind."""
-
-    max_steps: int = 1
-
-    def reset(self, key, z):
-        return Dock(z, jnp.array(False))
-
-    def step(self, key, state, action):
-        z = state.z
-        penalty = 100.0 * z["ice"] + 10.0 * z["berth"].astype(jnp.float32) + z["wind"]
-        return Dock(z, jnp.array(True)), penalty, jnp.array(True)
-
-    def observation(self, state):
-        return jnp.zeros((1,))
-
-
-def dock_task(env=None) -> offer.Task:
-    features = Linear((0.0,), (1.0,))
-    envvars = Product(
-        ice=Bernoulli(0.02), berth=Categorical((0.5, 0.3, 0.2)), wind=Normal(0.0, 1.0)
-    )
-    return offer.Task("dock", env or NamedDock(), envvars, features, LinearSoftmax(features.dim, 2))
 
 
 def test_a_plain_jax_environment_gets_z_by_name():
