@@ -132,41 +132,60 @@ def interrupted(code: str, after: float) -> subprocess.CompletedProcess:
     return subprocess.CompletedProcess(proc.args, proc.returncode, out, err)
 
 
-@pytest.mark.parametrize("delay", [0.05, 0.3, 0.8])
-def test_ctrl_c_while_a_command_loads_is_one_line(delay):
-    """A Ctrl-C while ``offer tasks`` imports JAX (inside main, before any work; not in the
-    few bytecodes between 'ready' and main's first line): a KeyboardInterrupt raised inside
-    jaxlib's import would crash it ('terminate called ...') or come out as another error."""
+PAUSE_AT_IMPORT = """import sys, time
+class PauseAt:
+    def find_spec(self, name, path=None, target=None):
+        if name == {module!r}:
+            sys.meta_path.remove(self)
+            print('ready', flush=True)
+            time.sleep(60)
+        return None
+sys.meta_path.insert(0, PauseAt())
+"""
+
+
+def stopped_at(code: str) -> subprocess.CompletedProcess:
+    """Run ``python -c code``, which prints 'ready' and waits, and Ctrl-C it right then."""
+    return interrupted(code, 0.0)
+
+
+def test_ctrl_c_while_a_command_runs_is_one_line():
+    """A Ctrl-C while ``offer tasks`` works (its function waiting inside main): one line on
+    stderr, exit status 130."""
     code = (
-        "import sys\nfrom offer.cli.main import main\nprint('ready', flush=True)\n"
-        "sys.exit(main(['tasks']))"
+        "import sys, time\nfrom offer.cli import main, plot\n"
+        "def waiting(args):\n    print('ready', flush=True)\n    time.sleep(60)\n"
+        "plot._cmd_tasks = waiting\nsys.exit(main(['tasks']))"
     )
-    done = interrupted(code, delay)
-    assert "Traceback" not in done.stderr
-    if done.returncode == 0:  # it finished first: nothing to stop
-        return
-    assert done.returncode == 130
+    done = stopped_at(code)
+    assert done.returncode == 130, done.stderr
     assert done.stderr.strip().splitlines() == ["offer: stopped (Ctrl-C)"]
 
 
 @pytest.mark.parametrize(
-    ("argv0", "start", "delay"),
+    ("argv0", "start", "module"),
     [
-        ("/usr/bin/offer", "from offer.cli import main\nsys.exit(main())", 0.05),  # the script
-        ("/usr/bin/offer", "from offer.cli import main\nsys.exit(main())", 0.15),
-        ("-m", "import runpy\nrunpy.run_module('offer.cli', run_name='__main__')", 0.05),
+        ("/usr/bin/offer", "from offer.cli import main\nsys.exit(main())", "offer.cli.main"),
+        ("/usr/bin/offer", "from offer.cli import main\nsys.exit(main())", "jax"),
+        ("/usr/bin/offer", "from offer.cli import main\nsys.exit(main())", "rich"),
+        (
+            "-m",
+            "import runpy\nrunpy.run_module('offer.cli', run_name='__main__')",
+            "offer.cli.main",
+        ),
+        ("-m", "import runpy\nrunpy.run_module('offer.cli', run_name='__main__')", "jax"),
     ],
 )
-def test_ctrl_c_while_offer_itself_imports_is_one_line(argv0, start, delay):
+def test_ctrl_c_while_offer_itself_imports_is_one_line(argv0, start, module):
     """A Ctrl-C while the ``offer`` script (or ``python -m offer.cli``) imports the command
-    line, before main() runs, or just after (not in the first milliseconds, while Python finds
-    the package: nothing of offer's has run yet)."""
-    code = f"import sys\nsys.argv[:] = [{argv0!r}, 'tasks']\nprint('ready', flush=True)\n{start}"
-    done = interrupted(code, delay)
-    assert "Traceback" not in done.stderr
-    assert done.returncode in (0, 130), done.stderr  # 0: it finished first
-    if done.returncode == 130:
-        assert done.stderr.strip().splitlines() == ["offer: stopped (Ctrl-C)"]
+    line or main() imports what the command needs: the child waits at the import of ``module``
+    (``rich`` and ``offer.cli.main`` as ``offer.cli`` loads, JAX inside main), each after
+    ``offer.cli`` has installed its handler (its first line of code). What ``offer`` promises
+    starts there: before it (Python finding the package) a Ctrl-C is Python's own."""
+    code = PAUSE_AT_IMPORT.format(module=module) + f"sys.argv[:] = [{argv0!r}, 'tasks']\n{start}"
+    done = stopped_at(code)
+    assert done.returncode == 130, done.stderr
+    assert done.stderr.strip().splitlines() == ["offer: stopped (Ctrl-C)"]
 
 
 def test_ctrl_c_while_reproduce_loads_says_how_to_continue(tmp_path):
