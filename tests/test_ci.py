@@ -63,3 +63,24 @@ def test_editing_either_side_alone_is_caught():
     demo = "pip install -e . && offer demo"
     swapped = script.replace(demo, "@").replace(test, demo).replace("@", test)
     assert drift(readme, swapped)  # the README's order
+
+
+IMPORTS_A_TEST = re.compile(
+    r"^\s*(from|import)\s+(tests\b|test_\w+|conftest\b)|\btests\.test_\w+", re.MULTILINE
+)
+
+
+def test_no_test_module_imports_another():
+    """A test module imported as ``tests.x`` works only where the working directory is on
+    ``sys.path`` (``python -m pytest``, not the README's ``pytest``): shared helpers are in
+    ``tests/testkit``, fixtures in conftest.py."""
+    offenders = [
+        f"{path.relative_to(ROOT)}: {match.group(0).strip()}"
+        for path in sorted((ROOT / "tests").rglob("*.py"))
+        if path.name != "test_ci.py"
+        for match in IMPORTS_A_TEST.finditer(path.read_text(encoding="utf-8"))
+    ]
+    assert offenders == []
+    assert IMPORTS_A_TEST.search("from tests.test_plots import RANGES")  # power
+    assert IMPORTS_A_TEST.search('spec = "tests.test_user_tasks:walk_task"')
+    assert not IMPORTS_A_TEST.search("from testkit.results import RANGES")

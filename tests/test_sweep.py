@@ -11,19 +11,7 @@ import pytest
 from offer.cli import main
 from offer.experiment.stats import fmt, fmt_like
 from offer.experiment.sweep.local import Index, SweepStopped, parse_spec, prepare, run_local
-
-TINY = """
-tasks = ["mountain-car-unaliased"]
-algos = ["offer", "pg"]
-runs = 2
-seeds = [0, 1]
-[config]
-episodes = 20
-eval_every = 10
-eval_episodes = 2
-[grid]
-alpha = [0.03, 0.05]
-"""
+from testkit.sweeps import TINY
 
 
 def rows_without_timing(path):

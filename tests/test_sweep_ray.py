@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from test_sweep import TINY
+from testkit.sweeps import TINY
 
 pytestmark = pytest.mark.ray
 ray = pytest.importorskip("ray")
