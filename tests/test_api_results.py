@@ -72,6 +72,7 @@ def test_the_directory_is_read_by_plot_evaluate_and_config_replay(spec, tmp_path
     assert np.isclose(float(np.sum(policy.dist(np.zeros(2)))), 1.0)
 
 
+@pytest.mark.slow
 def test_a_task_made_only_in_python_says_how_to_make_it_loadable(spec, tmp_path, capsys):
     out = tmp_path / "python-only"
     curves, timings = offer.train_and_save(load_task(spec), CONFIG, 2, 0, out)  # no spec

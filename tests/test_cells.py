@@ -232,6 +232,7 @@ def _evaluated_se(h, spacing: str) -> float:
     return float(np.sqrt(np.mean(se**2)))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize(("h", "better"), [(body, "quantile"), (tail, "width")])
 def test_each_spacing_evaluates_with_the_smaller_standard_error_where_it_should(h, better):
     exact = {

@@ -45,6 +45,7 @@ def test_exact_enumeration_categorical_x_bernoulli_is_unbiased():
     assert np.all(np.abs(f_mix @ g - p @ g) > 0.1)
 
 
+@pytest.mark.slow
 def test_monte_carlo_with_normal_and_beta_members_against_closed_forms():
     ev = Product(wind=Normal(1.0, 0.5), gap=Beta(2.0, 5.0, low=1.0, high=3.0))
     psi = jnp.asarray([2.5, np.log(0.6), np.log(1.0), np.log(0.8)], jnp.float32)  # far from p

@@ -73,6 +73,7 @@ def test_the_warning_fires_on_degenerate_weights_and_not_on_the_faithful_task(un
         warn_if_degenerate(unaliased, driven)
 
 
+@pytest.mark.slow
 def test_the_columns_are_written_and_read_back(tmp_path, unaliased):
     from offer.cli import main
     from offer.experiment.results import curves_of_results

@@ -540,6 +540,7 @@ def _g_mixed(z, noise):
     return mean + (1.0 + strength) * noise
 
 
+@pytest.mark.slow
 def test_weighted_mean_is_unbiased_with_continuous_members():
     ev = MIXED
     n_f, n_p = N_SAMPLES, 200000

@@ -12,6 +12,7 @@ from offer.experiment.run import check_finite
 from testkit.user_tasks import Walk, walk_task
 
 
+@pytest.mark.slow
 def test_an_absurd_step_size_stops_with_one_line(tmp_path, capsys):
     out = tmp_path / "nan"
     args = ["run", "mountain-car-unaliased", "--runs", "2", "--episodes", "60"]

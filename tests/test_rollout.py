@@ -130,6 +130,7 @@ def _capped_tasks():
     ]
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("task,walls,by_block", _capped_tasks())
 def test_how_the_cap_is_split_into_blocks_changes_no_number(task, walls, by_block, monkeypatch):
     """The cap in the default blocks (the arms: 2 of 15), in blocks of at most 6 and of at most

@@ -260,6 +260,7 @@ def test_an_error_in_the_users_reset_names_their_line():
     assert 'z["wind"]' in str(err.value)
 
 
+@pytest.mark.slow
 def test_the_docs_plain_jax_example_runs():
     """docs/your-own-simulator.md's plain JAX task, as printed, builds (z by name) and trains."""
     text = (Path(__file__).resolve().parents[1] / "docs/your-own-simulator.md").read_text()
