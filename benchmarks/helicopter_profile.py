@@ -103,16 +103,17 @@ def training_split() -> tuple[dict, dict, int]:
 
     def iteration(states):
         states, keys, z, owner = trainer.draw(states)
-        return trainer.learn_batch(states, rollout_batch(keys, task, states.theta, z, owner))
+        trajs = rollout_batch(keys, task, states.theta, z, owner)
+        return trainer.learn_batch(states, trajs, keys)
 
     rolled = jax.jit(roll).lower(keys, drawn.theta, z, owner).compile()
     trajs = rolled(keys, drawn.theta, z, owner)
     fns = {
         "rollout": rolled,
-        "learning step": jax.jit(trainer.learn_batch).lower(drawn, trajs).compile(),
+        "learning step": jax.jit(trainer.learn_batch).lower(drawn, trajs, keys).compile(),
         "iteration": jax.jit(iteration).lower(states).compile(),
     }
-    args = {"rollout": (keys, drawn.theta, z, owner), "learning step": (drawn, trajs)}
+    args = {"rollout": (keys, drawn.theta, z, owner), "learning step": (drawn, trajs, keys)}
     args["iteration"] = (states,)
     return fns, args, int(trajs.mask.sum())
 

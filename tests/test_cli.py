@@ -99,6 +99,7 @@ def test_tasks_lists_both_mountain_cars(capsys):
     assert "mountain-car-unaliased" in out and "mountain-car-aliased" in out
 
 
+@pytest.mark.slow
 def test_config_json_is_fully_resolved(tmp_path):
     out = tmp_path / "r"
     assert (

@@ -12,9 +12,10 @@ import offer.algos.epopt  # noqa: F401 - registers "epopt"
 from offer.algos.epopt import EPOPT, cvar_weights, episode_penalties, kept_count
 from offer.core.algorithm import with_algorithm
 from offer.core.critics import make_critic
+from offer.core.learner import weighted_mean
 from offer.core.primary import gradient_and_hessian
 from offer.core.rollout import Trajectory, rollout_batch
-from offer.core.train import make_train, weighted_mean
+from offer.core.train import make_train
 from offer.envs import MountainCar, MountainCarParams
 
 SMALL = offer.Config(episodes=6, eval_every=3, eval_episodes=4)

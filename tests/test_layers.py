@@ -61,8 +61,16 @@ def test_the_graph_was_read():
     }
 
 
-ABOVE_CORE = ("offer.algos", "offer.tasks", "offer.envs", "offer.adapters", "offer.experiment")
+ABOVE_CORE = (
+    "offer.algos",
+    "offer.learners",
+    "offer.tasks",
+    "offer.envs",
+    "offer.adapters",
+    "offer.experiment",
+)
 TOP = ("offer.studies", "offer.cli")
+REST = ("offer.experiment", *TOP)
 FORBIDDEN = {
     "offer.errors": ("offer.",),
     "offer.features": ("offer.core", *ABOVE_CORE, *TOP),
@@ -70,7 +78,8 @@ FORBIDDEN = {
     "offer.policies": ("offer.core", *ABOVE_CORE, *TOP),
     "offer.core": (*ABOVE_CORE, *TOP),
     "offer.envs": ("offer.algos", "offer.tasks", "offer.adapters", "offer.experiment", *TOP),
-    "offer.algos": ("offer.tasks", "offer.envs", "offer.adapters", "offer.experiment", *TOP),
+    "offer.algos": ("offer.learners", "offer.tasks", "offer.envs", "offer.adapters", *REST),
+    "offer.learners": ("offer.algos", "offer.tasks", "offer.envs", "offer.adapters", *REST),
     "offer.tasks": ("offer.adapters", "offer.experiment", *TOP),
     "offer.adapters": ("offer.experiment", *TOP),
     "offer.experiment": TOP,

@@ -71,6 +71,7 @@ def check_chunk(name: str) -> None:
     assert LOW <= ratio <= HIGH, (name, need, measured)
 
 
+@pytest.mark.slow
 def test_the_estimate_is_near_the_compiled_peak_of_a_chunk():
     check_chunk("evaluation")
 

@@ -26,6 +26,7 @@ def test_an_absurd_step_size_stops_with_one_line(tmp_path, capsys):
     assert "by episode 20" in err and "smaller step size" in err
 
 
+@pytest.mark.slow
 def test_a_task_whose_penalty_is_nan_is_named(tmp_path, capsys):
     """A user's task whose penalty is NaN in its rare event: the message names the penalty
     (not the step size), and nothing non-finite is taken for results."""

@@ -55,7 +55,7 @@ def test_updates_equal_reference(task_name, changes):
         keys = jax.random.split(jax.random.PRNGKey(100 + update), m)
         trajs = batch_rollout(keys, task, state.theta, z)
         ref = reference.learn(ref, task, config, [_to_reference(trajs, j) for j in range(m)])
-        state = learn(state, trajs)
+        state = learn(state, trajs, keys)
         assert np.all(np.isfinite(state.theta))  # never-visited features step by 0, not 0/0
         scale = np.abs(ref.theta).max()
         np.testing.assert_allclose(state.theta, ref.theta, rtol=2e-4, atol=2e-5 * scale)

@@ -176,6 +176,7 @@ class Reward(Walk):
         return s, -p, d
 
 
+@pytest.mark.slow
 def test_negative_penalties_are_warned_about():
     with pytest.warns(UserWarning, match="non-negative penalties"):
         offer.train(walk_task(Reward()), offer.Config(episodes=10, eval_every=10), runs=1)

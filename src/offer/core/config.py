@@ -47,6 +47,7 @@ class Config:
     """
 
     algo: str = "offer"
+    learner: str = "paper"  # the paper's Algs. 1, 2, 4, or "pgpe" (parameter-space pairs)
     critic: str = "reinforce"
     primary: str = "newton"  # Alg. 4's diagonal Newton step, or "adam" (optax, adam_lr)
     curvature: str = "auto"  # Newton's H: "hessian" (exact, linear), "fisher" (any); auto picks
@@ -72,6 +73,8 @@ class Config:
     fixed_q: str = ""  # oversample's and fixed-is's proposal: "" OFFER's start, or "gust=0.3,..."
     epopt_epsilon: float = 0.1  # EPOpt's epsilon: the share of each batch's worst episodes kept
     active_rate: float = 0.1  # active-is: the weight of each batch in the proposal's statistics
+    pgpe_sigma: float = 0.01  # pgpe: the hyper-policy's initial std of every parameter
+    pgpe_sigma_lr: float = 0.0  # pgpe: Adam's step on log sigma; 0: sigma stays pgpe_sigma
     eval_every: int = 250
     eval_episodes: int = 10
 
@@ -93,6 +96,12 @@ class Config:
 
         if self.algo not in algorithms():
             raise ConfigError(f"unknown algo {self.algo!r}; choose from {', '.join(algorithms())}")
+        from offer.core.learner import learners
+
+        if self.learner not in learners():
+            raise ConfigError(
+                f"unknown learner {self.learner!r}; choose from {', '.join(learners())}"
+            )
         if self.critic not in CRITICS:
             raise ConfigError(f"unknown critic {self.critic!r}; choose from {', '.join(CRITICS)}")
         for name, choices in (("primary", PRIMARIES), ("curvature", CURVATURES)):
@@ -120,6 +129,12 @@ class Config:
         if not 0.5 < self.alpha_power <= 1.0:
             raise ConfigError(
                 f"alpha_power must be in (0.5, 1] (Robbins-Monro), got {self.alpha_power}"
+            )
+        if not self.pgpe_sigma > 0:
+            raise ConfigError(f"pgpe_sigma must be > 0, got {self.pgpe_sigma}")
+        if self.pgpe_sigma_lr < 0:
+            raise ConfigError(
+                f"pgpe_sigma_lr must be >= 0 (0: sigma fixed), got {self.pgpe_sigma_lr}"
             )
         if self.damping < 0:
             raise ConfigError(f"damping must be >= 0, got {self.damping}")

@@ -26,7 +26,6 @@ import optax
 
 from offer.core.algorithm import get_algorithm
 from offer.core.config import Config, ConfigError
-from offer.core.critics import make_critic
 from offer.core.devices import parallel_over_runs
 from offer.core.diagnostics import (
     WeightStats,
@@ -38,7 +37,7 @@ from offer.core.diagnostics import (
     weight_stats_init,
 )
 from offer.core.evaluate import combine_strata, combined_se, evaluate_strata
-from offer.core.primary import gradient_and_hessian, make_primary
+from offer.core.learner import get_learner
 from offer.core.rollout import Trajectory, rollout_batch
 from offer.core.secondary import (
     GradNorms,
@@ -86,25 +85,15 @@ class Trainer:
     """The pure per-run functions of ``make_train``."""
 
     init: Callable[[jax.Array], RunState]  # one run
-    learn: Callable[[RunState, Trajectory], RunState]  # one run, a batch of m trajectories
+    learn: Callable[[RunState, Trajectory, jax.Array], RunState]  # one run: its episodes, keys
     chunk: Callable[[RunState], tuple[RunState, EvalPoint]]  # a batch of runs
     evaluate: Callable[[RunState], tuple[RunState, EvalPoint]]  # a batch of runs
     draw: Callable[[RunState], tuple[RunState, jax.Array, jax.Array, jax.Array]]  # a batch
-    learn_batch: Callable[[RunState, Trajectory], RunState]  # a batch of runs
+    follow: Callable[[RunState, jax.Array, jax.Array], tuple[Params, jax.Array]]  # a batch
+    learn_batch: Callable[[RunState, Trajectory, jax.Array], RunState]  # a batch of runs
 
 
 POLICY_INIT = 0x9E37  # folded into a run's key for its policy's initial parameters
-
-
-def weighted_mean(w: jax.Array, trees: Params) -> Params:
-    """mean_j w_j x_j over the leading axis of every leaf (Alg. 4 lines 7-8)."""
-    return jax.tree.map(lambda x: jnp.mean(w.reshape(-1, *[1] * (x.ndim - 1)) * x, axis=0), trees)
-
-
-def squared_norms(trees: Params) -> jax.Array:
-    """||g_j||^2 of each trajectory's gradient (a leading axis on every leaf), for Alg. 5."""
-    leaves = jax.tree.leaves(trees)
-    return sum(jnp.sum(x**2, axis=tuple(range(1, x.ndim))) for x in leaves)
 
 
 def chunk_lengths(episodes: int, eval_every: int) -> list[int]:
@@ -122,11 +111,12 @@ def make_train(task: Task, config: Config, chunk_length: int | None = None) -> T
     envvars, policy = task.envvars, task.policy
     algorithm = get_algorithm(config.algo)
     optimizer = optax.adam(config.proposal_lr, b1=config.proposal_b1, b2=config.proposal_b2)
-    critic = make_critic(config, envvars.n_strata, task.env.max_steps, policy.dim)
-    primary = make_primary(config, policy)
+    learning = get_learner(config.learner).build(task, config)
+    spread = learning.spread
 
     def init(key: jax.Array) -> RunState:
         theta = policy.init(jax.random.fold_in(key, POLICY_INIT))
+        primary, critic = learning.init(theta)
         key, eval_key = jax.random.split(key)
         psi = algorithm.psi_init(envvars, config)
         return RunState(
@@ -134,47 +124,39 @@ def make_train(task: Task, config: Config, chunk_length: int | None = None) -> T
             eval_key,
             eval_key,
             theta,
-            primary.init(theta),
+            primary,
             psi,
             algorithm.proposal_state(optimizer, psi),
-            critic.init(),
+            critic,
             jnp.zeros((), jnp.int32),
             grad_norms_init(envvars.n_discrete),
             weight_stats_init(),
         )
 
-    def learn(state: RunState, trajs: Trajectory) -> RunState:
-        """Alg. 4 (primary) and Alg. 5 (secondary) on a batch of m trajectories."""
-        strata = jax.vmap(envvars.stratum_index)(trajs.z)
-        u, q, critic_state = critic.advantages(state.critic, trajs, strata)
+    def learn(state: RunState, trajs: Trajectory, keys: jax.Array) -> RunState:
+        """The learner's step (Alg. 4 for the paper's) and Alg. 5 on one run's batch."""
         w = algorithm.weights(envvars, config, state.psi, trajs)
-        g_raw, h_raw = jax.vmap(gradient_and_hessian, (None, None, 0, 0, 0, None, None))(
-            policy, state.theta, trajs, u, q, config.gamma, primary.curvature
-        )
-        g = weighted_mean(w, g_raw)
-        h = None if h_raw is None else weighted_mean(w, h_raw)
-        primary_state, d_theta = primary.step(state.primary, g, h)
-        theta = jax.tree.map(jnp.add, state.theta, d_theta)
-        g_sqnorm = squared_norms(g_raw)
+        step = learning.learn(state.theta, state.primary, state.critic, trajs, w, keys)
         grad_norms = state.grad_norms
         if envvars.n_discrete:
-            grad_norms = grad_norms_update(grad_norms, envvars, state.psi, trajs.z, g_sqnorm)
+            grad_norms = grad_norms_update(grad_norms, envvars, state.psi, step.z, step.g_sqnorm)
         psi, opt_state = algorithm.proposal_step(
-            envvars, config, optimizer, state.opt_state, state.psi, trajs.z, w, g_sqnorm
+            envvars, config, optimizer, state.opt_state, state.psi, step.z, step.w, step.g_sqnorm
         )
         return state._replace(
-            theta=policy.update(theta, trajs),
-            primary=primary_state,
+            theta=step.theta,
+            primary=step.primary,
             psi=psi,
             opt_state=opt_state,
-            critic=critic_state,
+            critic=step.critic,
             env_steps=state.env_steps + jnp.sum(trajs.mask).astype(jnp.int32),
             grad_norms=grad_norms,
-            weight_stats=weight_stats_add(state.weight_stats, w),
+            weight_stats=weight_stats_add(state.weight_stats, step.w),
         )
 
     def draw(states: RunState) -> tuple[RunState, jax.Array, jax.Array, jax.Array]:
-        """Alg. 3 lines 1-2 for every run: z ~ f and the episodes' keys (runs x m each)."""
+        """Alg. 3 lines 1-2 for every run: z ~ f and the episodes' keys (runs x m each, times
+        the learner's spread: a draw's episodes share its z and key), and each one's run."""
         runs, m = states.key.shape[0], config.batch_size
         keys = jax.vmap(lambda k: jax.random.split(k, 3))(states.key)
 
@@ -184,26 +166,36 @@ def make_train(task: Task, config: Config, chunk_length: int | None = None) -> T
         z = jax.vmap(lambda k, psi: jax.vmap(sample, (0, None))(jax.random.split(k, m), psi))(
             keys[:, 1], states.psi
         )
-        tau_keys = jax.vmap(lambda k: jax.random.split(k, m))(keys[:, 2])
-        owner = jnp.repeat(jnp.arange(runs), m)
-        return (
-            states._replace(key=keys[:, 0]),
-            tau_keys.reshape(runs * m, -1),
-            z.reshape(runs * m, -1),
-            owner,
-        )
+        tau_keys = jax.vmap(lambda k: jax.random.split(k, m))(keys[:, 2]).reshape(runs * m, -1)
+        z = z.reshape(runs * m, -1)
+        if spread > 1:
+            tau_keys, z = jnp.repeat(tau_keys, spread, axis=0), jnp.repeat(z, spread, axis=0)
+        owner = jnp.repeat(jnp.arange(runs), m * spread)
+        return states._replace(key=keys[:, 0]), tau_keys, z, owner
 
-    def learn_batch(states: RunState, trajs: Trajectory) -> RunState:
-        """``learn`` for every run, on its m trajectories (a leading axis of runs x m)."""
-        runs, m = states.key.shape[0], config.batch_size
-        trajs = jax.tree.map(lambda x: x.reshape(runs, m, *x.shape[1:]), trajs)
-        return jax.vmap(learn)(states, trajs)
+    def follow(states: RunState, keys: jax.Array, owner: jax.Array) -> tuple[Params, jax.Array]:
+        """The parameters the drawn episodes follow and whose each is: theta of its run, or
+        the learner's own per episode (``Learning.explore``; then each episode owns its row)."""
+        if learning.explore is None:
+            return states.theta, owner
+        runs = states.key.shape[0]
+        per_run = keys.reshape(runs, -1, *keys.shape[1:])
+        params = jax.vmap(learning.explore)(states.theta, states.primary, per_run)
+        flat = jax.tree.map(lambda x: x.reshape(-1, *x.shape[2:]), params)
+        return flat, jnp.arange(keys.shape[0])
+
+    def learn_batch(states: RunState, trajs: Trajectory, keys: jax.Array) -> RunState:
+        """``learn`` for every run, on its episodes (a leading axis of runs x episodes)."""
+        runs = states.key.shape[0]
+        trajs = jax.tree.map(lambda x: x.reshape(runs, -1, *x.shape[1:]), trajs)
+        return jax.vmap(learn)(states, trajs, keys.reshape(runs, -1, *keys.shape[1:]))
 
     def iteration(states: RunState, _: None) -> tuple[RunState, None]:
         """One pass of Alg. 3's loop for every run: z ~ f_psi, tau ~ pi_theta, then learn."""
         states, keys, z, owner = draw(states)
-        trajs = rollout_batch(keys, task, states.theta, z, owner)
-        return learn_batch(states, trajs), None
+        params, owner = follow(states, keys, owner)
+        trajs = rollout_batch(keys, task, params, z, owner)
+        return learn_batch(states, trajs, keys), None
 
     def evaluate(states: RunState) -> tuple[RunState, EvalPoint]:
         keys = jax.vmap(jax.random.split)(states.eval_key)
@@ -233,7 +225,7 @@ def make_train(task: Task, config: Config, chunk_length: int | None = None) -> T
         states, _ = jax.lax.scan(iteration, states, None, length=chunk_length)
         return evaluate(states)
 
-    return Trainer(init, learn, chunk, evaluate, draw, learn_batch)
+    return Trainer(init, learn, chunk, evaluate, draw, follow, learn_batch)
 
 
 @dataclass(frozen=True)
@@ -274,12 +266,14 @@ def host_chunk(
 ) -> Callable[[RunState], tuple[RunState, EvalPoint]]:
     """``chunk`` for an environment stepped on the host (Gymnasium): the same jitted draw and
     learning step around the host's rollout, then an evaluation (rolled out on the host too)."""
-    draw, learn_batch = jax.jit(trainer.draw), jax.jit(trainer.learn_batch)
+    draw, follow = jax.jit(trainer.draw), jax.jit(trainer.follow)
+    learn_batch = jax.jit(trainer.learn_batch)
 
     def chunk(states: RunState) -> tuple[RunState, EvalPoint]:
         for _ in range(eval_every):
             states, keys, z, owner = draw(states)
-            states = learn_batch(states, rollout_batch(keys, task, states.theta, z, owner))
+            params, owner = follow(states, keys, owner)
+            states = learn_batch(states, rollout_batch(keys, task, params, z, owner), keys)
         return trainer.evaluate(states)
 
     return chunk

@@ -155,6 +155,11 @@ class Policy:
         """Statistics kept besides the learned parameters, after a batch (none by default)."""
         return params
 
+    def explored(self, params: Params) -> Params:
+        """Which leaves of ``params`` are learned (True) rather than statistics that ``update``
+        keeps (False): what PGPE perturbs. Every leaf by default."""
+        return jax.tree.map(lambda _: True, params)
+
     def describe(self) -> dict[str, Any]:
         """The policy's kind and architecture, for config.json."""
         return {"kind": type(self).__name__, "dim": int(self.dim), "n_actions": int(self.n_actions)}

@@ -246,6 +246,13 @@ class MLP(Policy):
 
         return (None if coef_g is None else sums(coef_g, 1)), sums(coef_h, 2)
 
+    def explored(self, params: Params) -> Params:
+        """Every leaf but the input statistics (``update`` keeps them)."""
+        mask = jax.tree.map(lambda _: True, params)
+        if "obs" in params:
+            mask["obs"] = jax.tree.map(lambda _: False, params["obs"])
+        return mask
+
     def update(self, params: Params, trajs: Any) -> Params:
         """Merge the inputs of a batch's steps (mask-weighted) into the running statistics."""
         if not self.normalize:

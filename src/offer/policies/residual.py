@@ -79,6 +79,11 @@ class Residual(Policy):
         z = (action - self.mean(params, idx, val)) / self.linear.sigma
         return jnp.sum(-0.5 * z**2 - jnp.log(self.linear.sigma) - 0.5 * jnp.log(2 * jnp.pi))
 
+    def explored(self, params: Params) -> Params:
+        """The linear policy's theta, and the network's learned leaves."""
+        linear = jax.tree.map(lambda _: True, params["linear"])
+        return {"linear": linear, "network": self.network.explored(params["network"])}
+
     def update(self, params: Params, trajs: Any) -> Params:
         """The network's running input statistics."""
         return {**params, "network": self.network.update(params["network"], trajs)}

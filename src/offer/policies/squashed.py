@@ -102,6 +102,10 @@ class Squashed(Policy):
         """The inner policy's Hessian diagonal at the stored u."""
         return self.inner.hessian(params, traj, coef)
 
+    def explored(self, params: Params) -> Params:
+        """The inner policy's learned leaves."""
+        return self.inner.explored(params)
+
     def update(self, params: Params, trajs: Any) -> Params:
         """The inner policy's statistics."""
         return self.inner.update(params, trajs)

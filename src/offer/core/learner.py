@@ -1,0 +1,100 @@
+"""The learners: how a weighted batch of episodes becomes a policy step, and the table of them.
+
+Two axes are kept apart (docs/design.md s.12): the *sampler* (``core/algorithm.py``: where z
+comes from and each episode's weight) and the *learner* (this module's ``Learner``: which
+parameters each episode follows, and the step from the episodes and their weights). A learner
+never looks at how z was drawn, only at the weights, so every sampler works with every learner.
+The learners themselves live in ``offer.learners`` (one module each), registered here and loaded
+by module name on the first lookup, as the algorithms are.
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, NamedTuple, Protocol
+
+import jax
+import jax.numpy as jnp
+
+from offer.policies import Params
+
+
+class Step(NamedTuple):
+    """A learner's step on one run's batch: the new parameters and states, and for Alg. 5 and
+    the weights' diagnostics one entry per draw of z: its z, its weight and ||g||^2 of its
+    gradient estimate without the weight (g_raw; a pair's summand under PGPE)."""
+
+    theta: Params
+    primary: Any
+    critic: Any
+    z: jax.Array
+    w: jax.Array
+    g_sqnorm: jax.Array
+
+
+@dataclass(frozen=True)
+class Learning:
+    """A learner's pure functions for one task and config (``Learner.build``).
+
+    ``spread`` episodes are rolled out per draw of z, sharing z and the episode's keys (PGPE's
+    antithetic pairs: 2); a run's batch is its draws' episodes in order, draw-major.
+    ``explore(theta, primary, keys)`` gives every episode of one run its own parameters (a
+    leading axis on every leaf), or is None when every episode follows theta.
+    ``learn(theta, primary, critic, trajs, w, keys)`` is the step on one run's batch of
+    trajectories with the sampler's weights w and the episodes' keys.
+    """
+
+    spread: int
+    init: Callable[[Params], tuple[Any, Any]]  # theta -> the primary's and the critic's state
+    explore: Callable[[Params, Any, jax.Array], Params] | None
+    learn: Callable[[Params, Any, Any, Any, jax.Array, jax.Array], Step]  # trajs: a Trajectory
+
+
+class Learner(Protocol):
+    """One learner (see the module doc): a name, and its functions for a task and config."""
+
+    name: str
+
+    def build(self, task: Any, config: Any) -> Learning:
+        """The learner's pure functions on ``task`` (a Task) under ``config`` (a Config)."""
+        ...
+
+
+def weighted_mean(w: jax.Array, trees: Params) -> Params:
+    """mean_j w_j x_j over the leading axis of every leaf (Alg. 4 lines 7-8)."""
+    return jax.tree.map(lambda x: jnp.mean(w.reshape(-1, *[1] * (x.ndim - 1)) * x, axis=0), trees)
+
+
+def squared_norms(trees: Params) -> jax.Array:
+    """||g_j||^2 of each trajectory's gradient (a leading axis on every leaf), for Alg. 5."""
+    leaves = jax.tree.leaves(trees)
+    return sum(jnp.sum(x**2, axis=tuple(range(1, x.ndim))) for x in leaves)
+
+
+_LEARNERS: dict[str, Learner] = {}
+BUILTIN = ("offer.learners",)  # the package whose import registers the built-in learners
+
+
+def register(learner: Learner) -> Learner:
+    """Add a learner to the table under its name (``Config.learner`` selects it)."""
+    _LEARNERS[learner.name] = learner
+    return learner
+
+
+def _table() -> dict[str, Learner]:
+    """The registered learners, the built-in ones loaded first."""
+    for module in BUILTIN:
+        importlib.import_module(module)
+    return _LEARNERS
+
+
+def learners() -> tuple[str, ...]:
+    """The names of the registered learners, in the order of registration."""
+    return tuple(_table())
+
+
+def get_learner(name: str) -> Learner:
+    """The registered learner called ``name`` (``Config.validated`` has checked it exists)."""
+    return _table()[name]

@@ -1,0 +1,60 @@
+"""A one-step task whose expected return is quadratic in the policy's mean action, so that the
+sigma-smoothed gradient and the optimum under p are known in closed form.
+
+The linear Gaussian policy reads a constant feature (bias 1; the observation is 0), so its mean
+action is theta[1]; the penalty is ||a - c_z||^2 with c_z the target of z's stratum. With action
+noise sigma_a n, E[J | z] = -||theta[1] - c_z||^2 - A sigma_a^2 and the gradient in theta[1] is
+-2 (theta[1] - c_z) (theta[0] does not matter); under p the optimum is theta[1] = E_p[c_z].
+"""
+
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import offer
+from offer.envvars import Bernoulli, Product
+from offer.features import Linear
+from offer.policies import LinearGaussian
+
+TARGETS = np.asarray([[0.5, -0.25], [-3.0, 4.0]], np.float32)  # c_z: normal, rare
+P_RARE = 0.05
+
+
+class Here(NamedTuple):
+    z: dict
+    done: jax.Array
+
+
+@dataclass(frozen=True)
+class Reach:
+    """One step: the penalty ||a - c_z||^2, c_z from the rare flag."""
+
+    max_steps: int = 1
+
+    def reset(self, key, z):
+        return Here(z, jnp.array(False))
+
+    def step(self, key, state, action):
+        target = jnp.asarray(TARGETS)[state.z["rare"].astype(jnp.int32)]
+        return Here(state.z, jnp.array(True)), jnp.sum((action - target) ** 2), jnp.array(True)
+
+    def observation(self, state):
+        return jnp.zeros((1,))
+
+
+def reach_task(sigma_a: float = 0.1) -> offer.Task:
+    """The task with P(rare) = ``P_RARE`` and action noise ``sigma_a``."""
+    features = Linear((0.0,), (1.0,))
+    policy = LinearGaussian(features.dim, 2, sigma=sigma_a)
+    return offer.Task("reach", Reach(), Product(rare=Bernoulli(P_RARE)), features, policy)
+
+
+def expected_gradient(theta: np.ndarray, p_rare: float = P_RARE) -> np.ndarray:
+    """d E_p[J] / d theta in closed form (theta of shape (2, 2))."""
+    grad = np.zeros_like(theta)
+    for target, p in ((TARGETS[0], 1.0 - p_rare), (TARGETS[1], p_rare)):
+        grad[1] += p * -2.0 * (theta[1] - target)
+    return grad
