@@ -1,0 +1,171 @@
+"""PGPE (``learners/pgpe.py``): its estimator against a Python loop of the likelihood-ratio form,
+the whole training step unbiased under a proposal's weights by exact enumeration over z on a
+task with a closed-form gradient (and biased without the weights), pairs that share z and keys
+and follow mu +- sigma eps, only learned leaves perturbed, every sampler with it, and learning to
+the closed-form optimum under p. The paper's learner keeps its numbers: tests/test_regression.py.
+"""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import offer
+from offer.core.algorithm import algorithms
+from offer.core.train import make_train, run_keys
+from offer.learners.pgpe import perturbation, pgpe_gradients
+from offer.policies import MLP
+from testkit.reach import P_RARE, TARGETS, expected_gradient, reach_task
+
+PGPE = offer.Config(learner="pgpe", eval_episodes=2, pgpe_sigma=0.2)
+
+
+def test_the_estimator_equals_a_loop_over_episodes_of_the_likelihood_ratio_form():
+    """g_mu, g_log_sigma, H and the pairs' ||g_i||^2 against a slow loop, with unequal weights
+    within pairs (EPOpt's) and a baseline per episode."""
+    rng = np.random.default_rng(0)
+    n = 5
+    eps = {"a": rng.normal(size=(n, 3)), "b": rng.normal(size=(n, 2, 2))}
+    sigma = {"a": rng.uniform(0.1, 1.0, 3), "b": rng.uniform(0.1, 1.0, (2, 2))}
+    returns, baseline = -rng.uniform(1, 10, 2 * n), -rng.uniform(1, 10, 2 * n)
+    w = rng.uniform(0.1, 3.0, 2 * n)
+    as32 = lambda t: jax.tree.map(lambda x: jnp.asarray(x, jnp.float32), t)  # noqa: E731
+    got = pgpe_gradients(as32(eps), as32(sigma), *map(jnp.float32, (returns, baseline, w)))
+    for leaf in ("a", "b"):
+        g_mu = np.zeros_like(sigma[leaf])
+        g_ls = np.zeros_like(sigma[leaf])
+        h = np.zeros_like(sigma[leaf])
+        for e in range(2 * n):
+            i, side = e // 2, 1.0 if e % 2 == 0 else -1.0
+            coef = w[e] * (returns[e] - baseline[e]) / (2 * n)
+            g_mu += coef * side * eps[leaf][i] / sigma[leaf]
+            g_ls += coef * (eps[leaf][i] ** 2 - 1.0)
+            h += w[e] * -returns[e] / sigma[leaf] ** 2 / (2 * n)
+        for value, expected in zip(got[:3], (g_mu, g_ls, h), strict=True):
+            np.testing.assert_allclose(value[leaf], expected, rtol=2e-5)
+    norms = [
+        ((returns[2 * i] - returns[2 * i + 1]) / 2) ** 2
+        * sum(np.sum((eps[k][i] / sigma[k]) ** 2) for k in eps)
+        for i in range(n)
+    ]
+    np.testing.assert_allclose(got[3], norms, rtol=2e-5)
+
+
+def test_with_a_pair_s_weights_equal_the_baseline_cancels_in_mu():
+    """g_mu = (1/N) sum_i w_i (J_i+ - J_i-) eps_i / (2 sigma), whatever the baseline of z (the
+    same for both episodes of a pair, which share z)."""
+    rng = np.random.default_rng(1)
+    n = 4
+    eps, sigma = jnp.asarray(rng.normal(size=(n, 3)), jnp.float32), jnp.float32(0.3)
+    returns = jnp.asarray(-rng.uniform(1, 10, 2 * n), jnp.float32)
+    w = jnp.repeat(jnp.asarray(rng.uniform(0.1, 3, n), jnp.float32), 2)
+    one = pgpe_gradients(eps, sigma, returns, jnp.zeros(2 * n), w)[0]
+    baseline = jnp.repeat(jnp.asarray(rng.normal(size=n) * 5, jnp.float32), 2)
+    other = pgpe_gradients(eps, sigma, returns, baseline, w)[0]
+    pairs = (returns[::2] - returns[1::2]) * w[::2]
+    np.testing.assert_allclose(one, (pairs[:, None] * eps).mean(0) / (2 * sigma), rtol=1e-5)
+    np.testing.assert_allclose(one, other, rtol=1e-5, atol=1e-6)
+
+
+def first_steps(algo: str, runs: int, **changes) -> tuple[np.ndarray, np.ndarray]:
+    """Every run's first PGPE gradient on the reach task: Newton's step at alpha = 1 and no
+    damping is g / H, and H is the state's H_M after one step, so g = step x H_M."""
+    task = reach_task()
+    config = PGPE.replace(
+        algo=algo, primary="newton", alpha=1.0, damping=0.0, batch_size=1, **changes
+    )
+    trainer = make_train(task, config, chunk_length=1)
+    states = jax.jit(jax.vmap(trainer.init))(run_keys(0, runs))
+    after, _ = jax.jit(trainer.chunk)(states)
+    step = np.asarray(after.theta - states.theta, np.float64)
+    g = step * np.asarray(after.primary.mu.h_mean, np.float64)
+    return g.reshape(runs, -1), expected_gradient(np.asarray(states.theta[0])).reshape(-1)
+
+
+@pytest.mark.parametrize(
+    ("algo", "changes", "unbiased"),
+    [
+        ("pg", {}, True),
+        pytest.param("fixed-is", {"fixed_q": "rare=0.5"}, True, marks=pytest.mark.slow),
+        ("offer", {}, True),
+        ("oversample", {"fixed_q": "rare=0.5"}, False),  # q without the weights: power
+    ],
+)
+def test_the_training_step_is_unbiased_for_the_gradient_under_p(algo, changes, unbiased):
+    """Exact enumeration: E_p[dJ/dtheta] = sum_z p(z) (-2 (theta[1] - c_z)) in closed form; the
+    mean over 6,000 runs' first steps agrees within 4 s.e. with the weights, and is > 8 s.e.
+    away without them (z at q = 0.5, so that the rare target pulls ten times too hard)."""
+    g, exact = first_steps(algo, 6000, **changes)
+    z_scores = np.abs(g.mean(0) - exact) / (g.std(0, ddof=1) / np.sqrt(g.shape[0]))
+    if unbiased:
+        assert np.all(z_scores < 4), z_scores
+    else:
+        assert np.max(z_scores) > 8, z_scores
+
+
+def test_each_pair_shares_z_and_keys_and_follows_mu_plus_and_minus_sigma_eps():
+    task = reach_task()
+    config = PGPE.replace(algo="offer", batch_size=4, pgpe_sigma=0.3)
+    trainer = make_train(task, config)
+    states = jax.vmap(trainer.init)(run_keys(2, 3))
+    states, keys, z, owner = trainer.draw(states)
+    params, owner = trainer.follow(states, keys, owner)
+    assert keys.shape[0] == z.shape[0] == 3 * 4 * 2 and owner.tolist() == list(range(24))
+    np.testing.assert_array_equal(keys[::2], keys[1::2])
+    np.testing.assert_array_equal(z[::2], z[1::2])
+    d = np.asarray(params) - np.repeat(np.asarray(states.theta), 8, axis=0)
+    np.testing.assert_allclose(d[::2], -d[1::2], rtol=1e-6)
+    eps = jax.vmap(perturbation, (0, None, None))(keys[::2], states.theta[0], True)
+    np.testing.assert_allclose(d[::2], 0.3 * np.asarray(eps), rtol=1e-5, atol=1e-7)
+    assert len({tuple(row.ravel()) for row in d[::2]}) == 12  # a perturbation per pair
+
+
+@pytest.mark.slow
+def test_a_network_s_input_statistics_are_not_perturbed():
+    task = offer.with_mlp(reach_task(), hidden=(4,), normalize=True)
+    config = PGPE.replace(algo="pg", batch_size=2)
+    trainer = make_train(task, config)
+    states = jax.vmap(trainer.init)(run_keys(0, 2))
+    states, keys, z, owner = trainer.draw(states)
+    params, _ = trainer.follow(states, keys, owner)
+    assert isinstance(task.policy, MLP)
+    for name in ("mean", "var", "count"):
+        np.testing.assert_array_equal(
+            params["obs"][name], np.repeat(states.theta["obs"][name], 4, axis=0)
+        )
+    kernel = params["net"]["out"]["kernel"] - np.repeat(states.theta["net"]["out"]["kernel"], 4, 0)
+    assert np.all(np.abs(kernel) > 0)
+
+
+@pytest.mark.parametrize(
+    "algo", [a if a == "offer" else pytest.param(a, marks=pytest.mark.slow) for a in algorithms()]
+)
+def test_every_sampler_trains_with_pgpe(algo):
+    """Each sampler's weights, proposal step and diagnostics with pairs: finite, env steps
+    counted for both episodes of every pair, weights bounded where the sampler bounds them."""
+    config = PGPE.replace(algo=algo, batch_size=10, episodes=6, eval_every=3, defensive=0.1)
+    curves = offer.train(reach_task(), config, runs=2, seed=0)
+    assert np.all(np.isfinite(curves.penalty)) and np.all(np.isfinite(curves.q))
+    np.testing.assert_array_equal(curves.env_steps[:, -1], 6 * 10 * 2)
+    assert np.all(curves.max_w[:, 1:] <= 1 / 0.1 + 1e-4) or algo == "epopt"
+
+
+@pytest.mark.slow
+def test_pgpe_learns_the_optimum_under_p():
+    """OFFER with PGPE moves theta[1] from 0 to the optimum E_p[c_z] in closed form: the mean
+    over 8 runs closes at least 90% of the distance, and the expected penalty falls to within
+    10% of its minimum's excess at the start."""
+    task = reach_task()
+    config = PGPE.replace(
+        algo="offer", primary="adam", adam_lr=0.02, batch_size=8, episodes=400, eval_every=200
+    )
+    curves = offer.train(task, config, runs=8, seed=1)
+    optimum = (1 - P_RARE) * TARGETS[0] + P_RARE * TARGETS[1]
+    final = np.asarray(curves.final_state.theta)[:, 1].mean(0)
+    assert np.linalg.norm(final - optimum) < 0.1 * np.linalg.norm(optimum)
+    spread = (1 - P_RARE) * np.sum((TARGETS[0] - optimum) ** 2) + P_RARE * np.sum(
+        (TARGETS[1] - optimum) ** 2
+    )
+    least = spread + 2 * 0.1**2  # the action noise's share
+    start, end = curves.penalty[:, 0].mean(), curves.penalty[:, -1].mean()
+    assert end - least < 0.1 * (start - least), (start, end, least)
