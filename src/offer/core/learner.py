@@ -38,15 +38,13 @@ class Step(NamedTuple):
 class Learning:
     """A learner's pure functions for one task and config (``Learner.build``).
 
-    ``spread`` episodes are rolled out per draw of z, sharing z and the episode's keys (PGPE's
-    antithetic pairs: 2); a run's batch is its draws' episodes in order, draw-major.
+    A run's batch is its draws' episodes in order, draw-major (``Learner.spread`` per draw).
     ``explore(theta, primary, keys)`` gives every episode of one run its own parameters (a
     leading axis on every leaf), or is None when every episode follows theta.
     ``learn(theta, primary, critic, trajs, w, keys)`` is the step on one run's batch of
     trajectories with the sampler's weights w and the episodes' keys.
     """
 
-    spread: int
     init: Callable[[Params], tuple[Any, Any]]  # theta -> the primary's and the critic's state
     explore: Callable[[Params, Any, jax.Array], Params] | None
     learn: Callable[[Params, Any, Any, Any, jax.Array, jax.Array], Step]  # trajs: a Trajectory
@@ -56,6 +54,7 @@ class Learner(Protocol):
     """One learner (see the module doc): a name, and its functions for a task and config."""
 
     name: str
+    spread: int  # episodes per draw of z, sharing z and the episode's keys (PGPE's pairs: 2)
 
     def build(self, task: Any, config: Any) -> Learning:
         """The learner's pure functions on ``task`` (a Task) under ``config`` (a Config)."""
@@ -98,3 +97,8 @@ def learners() -> tuple[str, ...]:
 def get_learner(name: str) -> Learner:
     """The registered learner called ``name`` (``Config.validated`` has checked it exists)."""
     return _table()[name]
+
+
+def episodes_per_iteration(config: Any) -> int:
+    """Episodes one iteration of Alg. 3 rolls out per run: ``batch_size`` draws x the spread."""
+    return config.batch_size * get_learner(config.learner).spread

@@ -11,6 +11,7 @@ import jax
 import jax.numpy as jnp
 
 from offer.core.config import Config, ConfigError
+from offer.core.learner import episodes_per_iteration
 from offer.core.rollout import padded_steps
 from offer.core.task import Task, is_host, reset_env
 from offer.core.train import make_train
@@ -37,7 +38,7 @@ class Estimate:
     """Estimated peak bytes of a training run: on the device (state, rollouts) and the host."""
 
     state: int  # every run's state, before and after a chunk
-    training: int  # a training iteration's episodes (runs x batch_size)
+    training: int  # a training iteration's episodes (runs x episodes per iteration)
     evaluation: int  # an evaluation's episodes (runs x strata x eval_episodes)
     curves: int  # the evaluation points, fetched to the host, then stacked
     rows: int  # curves.csv's rows as Python objects, written and read back
@@ -148,7 +149,7 @@ def run_estimate(task: Task, config: Config, runs: int) -> Estimate:
     return estimate(
         footprint(task, config),
         runs,
-        config.batch_size,
+        episodes_per_iteration(config),
         config.eval_episodes,
         task.envvars.n_strata,
         points,

@@ -111,8 +111,8 @@ def make_train(task: Task, config: Config, chunk_length: int | None = None) -> T
     envvars, policy = task.envvars, task.policy
     algorithm = get_algorithm(config.algo)
     optimizer = optax.adam(config.proposal_lr, b1=config.proposal_b1, b2=config.proposal_b2)
-    learning = get_learner(config.learner).build(task, config)
-    spread = learning.spread
+    learner = get_learner(config.learner)
+    learning, spread = learner.build(task, config), learner.spread
 
     def init(key: jax.Array) -> RunState:
         theta = policy.init(jax.random.fold_in(key, POLICY_INIT))

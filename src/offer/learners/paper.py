@@ -25,6 +25,7 @@ class Paper:
     """Algs. 1, 2 and 4 of the paper on a weighted batch of m trajectories."""
 
     name = "paper"
+    spread = 1
 
     def build(self, task: Any, config: Any) -> Learning:
         """The critic and the primary step of ``config`` on ``task``'s policy."""
@@ -62,7 +63,7 @@ class Paper:
                 squared_norms(g_raw),
             )
 
-        return Learning(1, init, None, learn)
+        return Learning(init, None, learn)
 
 
 PAPER = register(Paper())

@@ -94,6 +94,7 @@ class PGPE:
     """Parameter-exploring policy gradients with antithetic pairs (see the module doc)."""
 
     name = "pgpe"
+    spread = 2  # an antithetic pair per draw
 
     def build(self, task: Any, config: Any) -> Learning:
         """Pairs around mu, the step of ``config.primary`` on mu, Adam on log sigma."""
@@ -161,7 +162,7 @@ class PGPE:
                 g_sqnorm,
             )
 
-        return Learning(2, init, explore, learn)
+        return Learning(init, explore, learn)
 
 
 PGPE_LEARNER = register(PGPE())

@@ -49,6 +49,7 @@ import numpy as np
 from offer.core.algorithm import algorithms, with_algorithm
 from offer.core.config import Config
 from offer.core.devices import parallel_over_runs
+from offer.core.learner import episodes_per_iteration
 from offer.core.primary import resolve_curvature
 from offer.core.task import Task
 from offer.core.train import make_train, run_keys
@@ -176,10 +177,12 @@ def bench_offer(
 
 def _equal_episodes(config: Config) -> Config:
     """``config`` training its ``episodes`` episodes per run in one chunk when an iteration draws
-    ``batch_size`` of them (EPOpt), so that every algorithm's row trains as many episodes."""
-    if config.batch_size == 1:
+    several of them (EPOpt's batch, PGPE's pairs), so that every algorithm's row trains as many
+    episodes."""
+    per_iteration = episodes_per_iteration(config)
+    if per_iteration == 1:
         return config
-    iterations = max(1, config.episodes // config.batch_size)
+    iterations = max(1, config.episodes // per_iteration)
     return config.replace(episodes=iterations, eval_every=iterations)
 
 
@@ -203,8 +206,8 @@ def bench_methods(
         {
             "algo": a,
             "runs": runs,
-            "episodes_per_run": configs[a].episodes * configs[a].batch_size,
-            "episodes_per_iteration": configs[a].batch_size,
+            "episodes_per_run": configs[a].episodes * episodes_per_iteration(configs[a]),
+            "episodes_per_iteration": episodes_per_iteration(configs[a]),
             "env_steps_per_s": float(np.median(rates[a])),
             "rates": rates[a],
             "vs_offer": float(np.median(rates[a])) / offer_rate,

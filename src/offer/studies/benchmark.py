@@ -26,6 +26,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from offer.core.learner import get_learner
 from offer.errors import InputError
 from offer.experiment.record import RUNS
 from offer.experiment.stats import breakdown, fmt, fmt_like, mean_se, shown_name
@@ -265,7 +266,9 @@ def collect(
             m.curve_penalty += list(penalty)
             m.curve_steps += list(steps.astype(float))
             m.env_steps += steps[:, -1].astype(float).tolist()
-            m.episodes.add(int(configs[algo]["episodes"]) * int(configs[algo]["batch_size"]))
+            recorded = configs[algo]
+            spread = get_learner(recorded.get("learner", "paper")).spread
+            m.episodes.add(int(recorded["episodes"]) * int(recorded["batch_size"]) * spread)
             m.wall_s += float(config.get("wall_time_s", {}).get(algo, math.nan))
     order = {entry: i for i, entry in enumerate(spec.algos)}
     tasks = {t: i for i, t in enumerate(spec.tasks)}

@@ -17,6 +17,7 @@ import math
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from offer.core.learner import get_learner
 from offer.errors import InputError
 from offer.experiment.results import RESULT_FILES, load_results
 from offer.experiment.stats import fmt, fmt_like
@@ -68,7 +69,9 @@ def rows_of(directories: list[str | Path]) -> list[dict[str, Any]]:
             config, summary = results["config"], results["summary"]
             configs = {c.get("algo"): c for c in config["configs"]}
             for algo, s in summary.items():
-                m = int(configs.get(algo, {}).get("batch_size", 1))  # episodes per iteration
+                recorded = configs.get(algo, {})
+                m = int(recorded.get("batch_size", 1))  # draws per iteration; PGPE's are pairs
+                m *= get_learner(recorded.get("learner", "paper")).spread
                 planned = int(configs.get(algo, {}).get("episodes", s["episodes"]))
                 row: dict[str, Any] = {
                     "task": config["task"],

@@ -37,6 +37,7 @@ from typing import Any
 
 from offer.core.algorithm import algorithms, with_algorithm
 from offer.core.config import PRESETS, Config, ConfigError
+from offer.core.learner import episodes_per_iteration
 from offer.core.task import first_line
 from offer.errors import InputError, Stopped
 from offer.experiment.record import RECORD, RUNS
@@ -338,13 +339,14 @@ def cell_configs(spec: Spec, cell: Cell) -> list[Config]:
 
 def _per_episode(config: Config, cell: Cell) -> Config:
     """``config`` with ``episodes`` and ``eval_every`` counted in episodes: both divided by its
-    ``batch_size``, which must divide them."""
-    m = config.batch_size
+    episodes per iteration (``batch_size``, twice that for PGPE's pairs), which must divide them."""
+    m = episodes_per_iteration(config)
+    unit = f"batch_size {m}" if m == config.batch_size else f"{m} episodes per iteration"
     for name in ("episodes", "eval_every"):
         if getattr(config, name) % m:
             raise SweepError(
                 f'cell {cell.name}: budget = "episodes": {config.algo}\'s {name} = '
-                f"{getattr(config, name)} is not a multiple of its batch_size {m}"
+                f"{getattr(config, name)} is not a multiple of its {unit}"
             )
     return config.replace(episodes=config.episodes // m, eval_every=config.eval_every // m)
 
