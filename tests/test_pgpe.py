@@ -169,3 +169,39 @@ def test_pgpe_learns_the_optimum_under_p():
     least = spread + 2 * 0.1**2  # the action noise's share
     start, end = curves.penalty[:, 0].mean(), curves.penalty[:, -1].mean()
     assert end - least < 0.1 * (start - least), (start, end, least)
+
+
+@pytest.mark.slow
+def test_a_stopped_pgpe_run_resumes_to_the_uninterrupted_one(tmp_path):
+    """Stopped after its first chunk and resumed from the checkpoint, a PGPE run with a learned
+    sigma gives the uninterrupted run's curves and final state (mu, log sigma, Adam's states,
+    the baseline) bit for bit."""
+    from offer.experiment.run import Interrupted, train_and_save
+
+    task = reach_task()
+    config = PGPE.replace(algo="offer", primary="adam", pgpe_sigma_lr=0.05, batch_size=4)
+    configs = [config.replace(episodes=30, eval_every=10)]
+    spec = "testkit.reach:reach_task"
+    whole, _ = train_and_save(task, configs, 2, 0, tmp_path / "whole", spec=spec)
+    asked = iter([True])
+    with pytest.raises(Interrupted):
+        train_and_save(
+            task,
+            configs,
+            2,
+            0,
+            tmp_path / "part",
+            spec=spec,
+            checkpoint_every=1,
+            stop=lambda: next(asked),
+        )
+    resumed, _ = train_and_save(task, configs, 2, 0, tmp_path / "part", spec=spec, resume=True)
+    np.testing.assert_array_equal(resumed["offer"].penalty, whole["offer"].penalty)
+    for a, b in zip(
+        jax.tree.leaves(resumed["offer"].final_state),
+        jax.tree.leaves(whole["offer"].final_state),
+        strict=True,
+    ):
+        np.testing.assert_array_equal(a, b)
+    sigma = np.exp(np.asarray(whole["offer"].final_state.primary.log_sigma))
+    assert not np.allclose(sigma, 0.2)  # sigma was learned
