@@ -205,3 +205,30 @@ def test_a_stopped_pgpe_run_resumes_to_the_uninterrupted_one(tmp_path):
         np.testing.assert_array_equal(a, b)
     sigma = np.exp(np.asarray(whole["offer"].final_state.primary.log_sigma))
     assert not np.allclose(sigma, 0.2)  # sigma was learned
+
+
+@pytest.mark.parametrize(
+    ("flags", "expected"),
+    [
+        ([], {"learner": "pgpe", "batch_size": 50, "episodes": 100, "eval_every": 5}),
+        (["--set", "batch_size=25"], {"batch_size": 25, "episodes": 200, "eval_every": 10}),
+        (["--episodes", "30"], {"batch_size": 50, "episodes": 30, "eval_every": 5}),
+        (["--set", "primary=newton"], {"primary": "newton", "episodes": 100}),
+        (["--preset", "robust"], {"defensive": 0.1, "trust_ratio": 3.0, "episodes": 100}),
+    ],
+)
+def test_the_switch_keeps_the_task_s_budget_of_episodes(flags, expected):
+    """``offer run helicopter-gust --set learner=pgpe``: 50 pairs and Adam by default, and the
+    task's 10,000 episodes (eval every 500) in iterations of 2 x batch_size episodes; a value set
+    on the command line is kept as given."""
+    from offer.cli.main import build_parser
+    from offer.cli.run import _configs
+
+    task = offer.make("helicopter-gust")
+    args = build_parser().parse_args(["run", "helicopter-gust", "--set", "learner=pgpe", *flags])
+    for config in _configs(task, args, {}):
+        assert {k: getattr(config, k) for k in expected} == expected
+        if "--episodes" not in flags:
+            assert config.episodes * 2 * config.batch_size == task.defaults.episodes
+    paper = _configs(task, build_parser().parse_args(["run", "helicopter-gust"]), {})[0]
+    assert (paper.learner, paper.episodes, paper.batch_size) == ("paper", 10_000, 1)

@@ -47,6 +47,7 @@ def _configs(task: Task, args: argparse.Namespace, record: dict[str, Any]) -> li
     """One validated Config per requested algorithm: the task's defaults (or the record's
     configs, with ``--config``), then the flags."""
     from offer.core.algorithm import algorithms, with_algorithm
+    from offer.core.learner import with_learner
     from offer.core.primary import resolve_curvature
     from offer.tasks.mlp import MLP_FIELDS
 
@@ -73,7 +74,10 @@ def _configs(task: Task, args: argparse.Namespace, record: dict[str, Any]) -> li
     for algo in algos:
         base = with_algorithm(task.defaults, algo).replace(**recorded.get(algo, {}))
         base = base.preset(args.preset or "faithful")
-        configs.append(base.replace(**changes, algo=algo))
+        config = base.replace(**changes, algo=algo)
+        if config.learner != base.learner:  # the switch: the learner's defaults and budget
+            config = with_learner(config, explicit=changes)
+        configs.append(config)
         if configs[-1].primary == "newton":  # does Newton's curvature fit the policy?
             resolve_curvature(configs[-1].curvature, task.policy)
     return configs

@@ -11,7 +11,7 @@ by module name on the first lookup, as the algorithms are.
 from __future__ import annotations
 
 import importlib
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from typing import Any, NamedTuple, Protocol
 
@@ -55,6 +55,8 @@ class Learner(Protocol):
 
     name: str
     spread: int  # episodes per draw of z, sharing z and the episode's keys (PGPE's pairs: 2)
+    defaults: dict[str, Any]  # fields the learner sets when chosen (PGPE's pairs per step)
+    batched: bool  # an iteration is a batch of episodes by design: a task's budget converts
 
     def build(self, task: Any, config: Any) -> Learning:
         """The learner's pure functions on ``task`` (a Task) under ``config`` (a Config)."""
@@ -102,3 +104,22 @@ def get_learner(name: str) -> Learner:
 def episodes_per_iteration(config: Any) -> int:
     """Episodes one iteration of Alg. 3 rolls out per run: ``batch_size`` draws x the spread."""
     return config.batch_size * get_learner(config.learner).spread
+
+
+BUDGET = ("episodes", "eval_every")  # the fields a batched learner's switch converts
+
+
+def with_learner(config: Any, explicit: Iterable[str] = ()) -> Any:
+    """``config`` (a Config whose ``learner`` is set) with the learner's ``defaults`` on every
+    field not in ``explicit``; for a batched learner, ``episodes`` and ``eval_every`` not in
+    ``explicit`` then count episodes of the task's budget, so each is divided by the episodes
+    per iteration (at least 1): ``offer run helicopter-gust --set learner=pgpe`` trains its
+    10,000 episodes whatever the pairs per step. Nothing changes for the paper's learner."""
+    learner, explicit = get_learner(config.learner), set(explicit)
+    config = config.replace(**{k: v for k, v in learner.defaults.items() if k not in explicit})
+    if not learner.batched:
+        return config
+    per = episodes_per_iteration(config)
+    return config.replace(
+        **{name: max(1, getattr(config, name) // per) for name in BUDGET if name not in explicit}
+    )

@@ -26,6 +26,8 @@ class Paper:
 
     name = "paper"
     spread = 1
+    defaults: dict[str, Any] = {}  # noqa: RUF012 - read only
+    batched = False  # m = 1 episode per iteration, as in the paper
 
     def build(self, task: Any, config: Any) -> Learning:
         """The critic and the primary step of ``config`` on ``task``'s policy."""

@@ -95,6 +95,8 @@ class PGPE:
 
     name = "pgpe"
     spread = 2  # an antithetic pair per draw
+    defaults: dict[str, Any] = {"batch_size": 50, "primary": "adam"}  # noqa: RUF012
+    batched = True
 
     def build(self, task: Any, config: Any) -> Learning:
         """Pairs around mu, the step of ``config.primary`` on mu, Adam on log sigma."""

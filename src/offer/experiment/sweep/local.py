@@ -37,7 +37,7 @@ from typing import Any
 
 from offer.core.algorithm import algorithms, with_algorithm
 from offer.core.config import PRESETS, Config, ConfigError
-from offer.core.learner import episodes_per_iteration
+from offer.core.learner import BUDGET, episodes_per_iteration, with_learner
 from offer.core.task import first_line
 from offer.errors import InputError, Stopped
 from offer.experiment.record import RECORD, RUNS
@@ -324,16 +324,22 @@ def load_spec(path: str | Path) -> Spec:
 
 def cell_configs(spec: Spec, cell: Cell) -> list[Config]:
     """The cell's Configs, one per algorithm: the task's defaults, the algorithm's, the cell's
-    preset, [config], the cell's fields; with ``budget = "episodes"``, then ``episodes`` and
-    ``eval_every`` divided by each algorithm's ``batch_size`` (``SweepError`` unless exactly)."""
+    preset, [config], the cell's fields (a learner chosen there brings its defaults and, when
+    batched, the task's budget in episodes: ``with_learner``); with ``budget = "episodes"``,
+    then ``episodes`` and ``eval_every`` divided by each algorithm's episodes per iteration
+    (``SweepError`` unless exactly)."""
     task = load_task(cell.task)
     params = {k: v for k, v in cell.params.items() if k != PRESET}
     fields = {**spec.config, **params}  # an explicit cell's fields win over [config]
     preset = cell.params.get(PRESET) or PRESETS[0]
-    configs = [
-        with_algorithm(task.defaults, a).preset(preset).replace(**fields)
-        for a in spec.algos_of(cell)
-    ]
+    explicit = {*fields, *(BUDGET if spec.budget == "episodes" else ())}
+    configs = []
+    for a in spec.algos_of(cell):
+        base = with_algorithm(task.defaults, a).preset(preset)
+        config = base.replace(**fields)
+        if config.learner != base.learner:  # the switch: the learner's defaults and budget
+            config = with_learner(config, explicit)
+        configs.append(config)
     return [_per_episode(c, cell) for c in configs] if spec.budget == "episodes" else configs
 
 
