@@ -15,7 +15,7 @@ from offer.core.algorithm import algorithms
 from offer.core.train import make_train, run_keys
 from offer.learners.pgpe import perturbation, pgpe_gradients
 from offer.policies import MLP
-from testkit.reach import P_RARE, TARGETS, expected_gradient, reach_task
+from testkit.reach import P_RARE, TARGETS, expected_gradient, optimum, reach_task, strata
 
 PGPE = offer.Config(learner="pgpe", eval_episodes=2, pgpe_sigma=0.2)
 
@@ -67,6 +67,9 @@ def test_with_a_pair_s_weights_equal_the_baseline_cancels_in_mu():
     np.testing.assert_allclose(one, other, rtol=1e-5, atol=1e-6)
 
 
+FAR = "rare=0.5,kind=0.2/0.3/0.5"  # a proposal far from p = (0.05; 0.6/0.3/0.1)
+
+
 def first_steps(algo: str, runs: int, **changes) -> tuple[np.ndarray, np.ndarray]:
     """Every run's first PGPE gradient on the reach task: Newton's step at alpha = 1 and no
     damping is g / H, and H is the state's H_M after one step, so g = step x H_M."""
@@ -86,15 +89,15 @@ def first_steps(algo: str, runs: int, **changes) -> tuple[np.ndarray, np.ndarray
     ("algo", "changes", "unbiased"),
     [
         ("pg", {}, True),
-        pytest.param("fixed-is", {"fixed_q": "rare=0.5"}, True, marks=pytest.mark.slow),
+        pytest.param("fixed-is", {"fixed_q": FAR}, True, marks=pytest.mark.slow),
         ("offer", {}, True),
-        ("oversample", {"fixed_q": "rare=0.5"}, False),  # q without the weights: power
+        ("oversample", {"fixed_q": FAR}, False),  # q without the weights: power
     ],
 )
 def test_the_training_step_is_unbiased_for_the_gradient_under_p(algo, changes, unbiased):
-    """Exact enumeration: E_p[dJ/dtheta] = sum_z p(z) (-2 (theta[1] - c_z)) in closed form; the
-    mean over 6,000 runs' first steps agrees within 4 s.e. with the weights, and is > 8 s.e.
-    away without them (z at q = 0.5, so that the rare target pulls ten times too hard)."""
+    """Exact enumeration over the Bernoulli x Categorical z: E_p[dJ/dtheta] = sum_z p(z) (-2
+    (theta[1] - c_z)) in closed form; the mean over 6,000 runs' first steps agrees within 4 s.e.
+    with the weights, and is > 8 s.e. away without them (z from q far from p)."""
     g, exact = first_steps(algo, 6000, **changes)
     z_scores = np.abs(g.mean(0) - exact) / (g.std(0, ddof=1) / np.sqrt(g.shape[0]))
     if unbiased:
@@ -157,15 +160,19 @@ def test_pgpe_learns_the_optimum_under_p():
     10% of its minimum's excess at the start."""
     task = reach_task()
     config = PGPE.replace(
-        algo="offer", primary="adam", adam_lr=0.02, batch_size=8, episodes=400, eval_every=200
+        algo="offer",
+        primary="adam",
+        adam_lr=0.02,
+        batch_size=8,
+        episodes=400,
+        eval_every=200,
+        eval_episodes=50,
     )
     curves = offer.train(task, config, runs=8, seed=1)
-    optimum = (1 - P_RARE) * TARGETS[0] + P_RARE * TARGETS[1]
+    best = optimum()
     final = np.asarray(curves.final_state.theta)[:, 1].mean(0)
-    assert np.linalg.norm(final - optimum) < 0.1 * np.linalg.norm(optimum)
-    spread = (1 - P_RARE) * np.sum((TARGETS[0] - optimum) ** 2) + P_RARE * np.sum(
-        (TARGETS[1] - optimum) ** 2
-    )
+    assert np.linalg.norm(final - best) < 0.1 * np.linalg.norm(best)
+    spread = sum(p * np.sum((target - best) ** 2) for p, target in strata())
     least = spread + 2 * 0.1**2  # the action noise's share
     start, end = curves.penalty[:, 0].mean(), curves.penalty[:, -1].mean()
     assert end - least < 0.1 * (start - least), (start, end, least)
@@ -232,3 +239,67 @@ def test_the_switch_keeps_the_task_s_budget_of_episodes(flags, expected):
             assert config.episodes * 2 * config.batch_size == task.defaults.episodes
     paper = _configs(task, build_parser().parse_args(["run", "helicopter-gust"]), {})[0]
     assert (paper.learner, paper.episodes, paper.batch_size) == ("paper", 10_000, 1)
+
+
+def test_on_a_quadratic_the_pair_estimates_have_the_closed_form_means():
+    """J(theta) = -||theta - c||^2 smoothed by N(mu, diag sigma^2): E[J] = -||mu - c||^2 -
+    sum sigma^2, so d/dmu = -2 (mu - c) and d/dlog sigma = -2 sigma^2; the means of g_mu and
+    g_log_sigma over 20,000 single pairs agree within 4 s.e. (and with the baseline's b = 0)."""
+    mu = jnp.asarray([0.3, -1.0, 2.0], jnp.float32)
+    c = jnp.asarray([1.0, 0.5, -0.5], jnp.float32)
+    sigma = jnp.asarray([0.1, 0.5, 1.0], jnp.float32)
+
+    def one_pair(key):
+        eps = jax.random.normal(key, (1, 3))
+        returns = jnp.stack([-jnp.sum((mu + s * sigma * eps[0] - c) ** 2) for s in (1.0, -1.0)])
+        g_mu, g_log_sigma, _, _ = pgpe_gradients(eps, sigma, returns, jnp.zeros(2), jnp.ones(2))
+        return g_mu, g_log_sigma
+
+    g_mu, g_ls = jax.jit(jax.vmap(one_pair))(jax.random.split(jax.random.PRNGKey(0), 20_000))
+    for estimate, exact in ((g_mu, -2 * (mu - c)), (g_ls, -2 * sigma**2)):
+        estimate = np.asarray(estimate, np.float64)
+        se = estimate.std(0, ddof=1) / np.sqrt(estimate.shape[0])
+        assert np.all(np.abs(estimate.mean(0) - np.asarray(exact)) < 4 * se), (
+            estimate.mean(0),
+            exact,
+        )
+
+
+def test_a_pair_without_a_perturbation_flies_the_same_episode_bit_for_bit():
+    """Common random numbers: the two episodes of a pair, both at mu, have the same trajectory
+    (start, z, action noise); different pairs do not."""
+    from offer.core.rollout import rollout_batch
+
+    task = reach_task(sigma_a=0.5)
+    trainer = make_train(task, PGPE.replace(algo="offer", batch_size=6))
+    states = jax.vmap(trainer.init)(run_keys(3, 2))
+    states, keys, z, owner = trainer.draw(states)
+    trajs = rollout_batch(keys, task, states.theta, z, owner)
+    for leaf in jax.tree.leaves(trajs):
+        np.testing.assert_array_equal(leaf[::2], leaf[1::2])
+    assert len(set(np.asarray(trajs.action[::2]).ravel().tolist())) == 2 * 6 * 2
+
+
+@pytest.mark.slow
+def test_alg5_on_the_pairs_gradients_learns_the_trace_minimising_proposal():
+    """With mu held at 0 (a negligible step) and no action noise to speak of, a pair's
+    ||g_i||^2 = ((J+ - J-)/2)^2 ||eps / sigma||^2 has E[. | z] = 24 ||c_z||^2 (eps in 4
+    dimensions, 2 of which move the action), so f*(rare) = p ||c_rare|| / (p ||c_rare|| + (1 - p)
+    ||c_normal||) = 0.320. Over 16 runs the learned P(rare), averaged over the last half of each
+    run, and the trainer's implied f* are within 4 s.e. of it."""
+    p, (c0, c1) = P_RARE, (np.linalg.norm(TARGETS[0]), np.linalg.norm(TARGETS[1]))
+    fstar = p * c1 / (p * c1 + (1 - p) * c0)
+    config = PGPE.replace(
+        algo="offer",
+        primary="adam",
+        adam_lr=1e-9,
+        batch_size=8,
+        episodes=4000,
+        eval_every=200,
+        proposal_lr=0.01,
+    )
+    curves = offer.train(reach_task(sigma_a=1e-4, kinds=False), config, runs=16, seed=4)
+    for values in (curves.q[:, 11:, 0], curves.fstar[:, 11:, 0]):
+        per_run = values.mean(axis=1)
+        se = per_run.std(ddof=1) / np.sqrt(per_run.shape[0])
+        assert abs(per_run.mean() - fstar) < 4 * se, (per_run.mean(), fstar, se)
