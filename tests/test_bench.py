@@ -20,6 +20,7 @@ def test_the_benchmark_has_robust_and_per_method_rows_next_to_the_faithful_one()
         helicopter_runs=0,
         robust_runs=2,
         method_runs=2,
+        learner_runs=2,
     )
     faithful, robust = result["offer"]
     assert "preset" not in faithful and robust["preset"] == "robust"
@@ -35,6 +36,11 @@ def test_the_benchmark_has_robust_and_per_method_rows_next_to_the_faithful_one()
     assert methods["epopt"]["episodes_per_iteration"] == 20 and methods["pg"]["rates"]
     for name in algorithms():
         assert f"| {name} | {methods[name]['episodes_per_iteration']} |" in table
+    learners = {(row["algo"], row["learner"]): row for row in result["learners"]}
+    assert set(learners) == {(a, lr) for a in ("offer", "pg") for lr in ("paper", "pgpe")}
+    assert learners["pg", "paper"]["vs_paper"] == 1.0 and learners["pg", "pgpe"]["rates"]
+    assert learners["offer", "pgpe"]["episodes_per_iteration"] == 100  # 50 pairs
+    assert "| mountain-car-unaliased | offer | pgpe | 100 |" in table
 
 
 def test_a_negative_helicopter_runs_is_refused_in_one_line(capsys):

@@ -88,7 +88,7 @@ def first_steps(algo: str, runs: int, **changes) -> tuple[np.ndarray, np.ndarray
 @pytest.mark.parametrize(
     ("algo", "changes", "unbiased"),
     [
-        ("pg", {}, True),
+        pytest.param("pg", {}, True, marks=pytest.mark.slow),
         pytest.param("fixed-is", {"fixed_q": FAR}, True, marks=pytest.mark.slow),
         ("offer", {}, True),
         ("oversample", {"fixed_q": FAR}, False),  # q without the weights: power
@@ -140,9 +140,8 @@ def test_a_network_s_input_statistics_are_not_perturbed():
     assert np.all(np.abs(kernel) > 0)
 
 
-@pytest.mark.parametrize(
-    "algo", [a if a == "offer" else pytest.param(a, marks=pytest.mark.slow) for a in algorithms()]
-)
+@pytest.mark.slow
+@pytest.mark.parametrize("algo", algorithms())
 def test_every_sampler_trains_with_pgpe(algo):
     """Each sampler's weights, proposal step and diagnostics with pairs: finite, env steps
     counted for both episodes of every pair, weights bounded where the sampler bounds them."""

@@ -138,7 +138,8 @@ class PauseAt:
         if name == {module!r}:
             sys.meta_path.remove(self)
             print('ready', flush=True)
-            time.sleep(60)
+            for _ in range(600):  # short sleeps: a signal caught by another thread runs soon
+                time.sleep(0.1)
         return None
 sys.meta_path.insert(0, PauseAt())
 """

@@ -16,9 +16,9 @@ import numpy as np
 
 import offer
 from offer.core.critics import Baseline, make_critic
+from offer.core.learner import squared_norms
 from offer.core.primary import gradient_and_hessian
 from offer.core.rollout import rollout_batch
-from offer.core.train import squared_norms
 from offer.envs.robot_arm import RobotArm
 from offer.experiment.checkpoint import restore_params
 from offer.experiment.results import curves_of_results

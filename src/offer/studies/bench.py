@@ -49,7 +49,7 @@ import numpy as np
 from offer.core.algorithm import algorithms, with_algorithm
 from offer.core.config import Config
 from offer.core.devices import parallel_over_runs
-from offer.core.learner import episodes_per_iteration
+from offer.core.learner import episodes_per_iteration, learners, with_learner
 from offer.core.primary import resolve_curvature
 from offer.core.task import Task
 from offer.core.train import make_train, run_keys
@@ -214,6 +214,40 @@ def bench_methods(
             "compile_s": prepared[a].compile_s,
         }
         for a in names
+    ]
+
+
+def bench_learners(
+    task: Task, config: Config, runs: int, rounds: int = METHOD_ROUNDS
+) -> list[dict[str, Any]]:
+    """``offer`` and ``pg`` under each registered learner at ``runs`` runs, as many episodes per
+    run (a batched learner's defaults, its budget converted: ``with_learner``), timed in rounds
+    that take them in turn; the median rate and its ratio to the paper's learner's, same algo."""
+    cases = [(a, lr) for a in ("offer", "pg") for lr in learners()]
+    configs = {
+        (a, lr): with_learner(with_algorithm(config, a).replace(learner=lr)) for a, lr in cases
+    }
+    prepared = {case: prepare(task, c, runs) for case, c in configs.items()}
+    rates: dict[tuple[str, str], list[float]] = {case: [] for case in cases}
+    for _ in range(rounds):
+        for case in cases:
+            used, seconds = prepared[case].time()
+            rates[case].append(used / seconds)
+    median = {case: float(np.median(r)) for case, r in rates.items()}
+    return [
+        {
+            "task": task.name,
+            "algo": a,
+            "learner": lr,
+            "runs": runs,
+            "episodes_per_run": configs[a, lr].episodes * episodes_per_iteration(configs[a, lr]),
+            "episodes_per_iteration": episodes_per_iteration(configs[a, lr]),
+            "env_steps_per_s": median[a, lr],
+            "rates": rates[a, lr],
+            "vs_paper": median[a, lr] / median[a, "paper"],
+            "compile_s": prepared[a, lr].compile_s,
+        }
+        for a, lr in cases
     ]
 
 
@@ -481,13 +515,16 @@ def run_benchmark(
     helicopter_runs: int = HELICOPTER_RUNS,
     robust_runs: int = ROBUST_RUNS,
     method_runs: int = METHOD_RUNS,
+    learner_runs: int = METHOD_RUNS,
 ) -> dict[str, Any]:
     """The whole benchmark: OFFER (linear policy) at each runs value, the MLP policy (Newton at
     ``mlp_runs``, Adam at ``mlp_adam_runs``, each row in a fresh process), both peers, then the
     Gymnasium adapter against raw Gymnasium (``bench_host``; no rows if ``host_batches`` is
     empty) and the helicopter (``bench_helicopter``; none if ``helicopter_runs`` is 0); the
     robust preset at ``robust_runs`` when that is one of ``runs``; every algorithm at
-    ``method_runs`` runs (``bench_methods``; none if 0)."""
+    ``method_runs`` runs (``bench_methods``; none if 0); offer and pg under every learner at
+    ``learner_runs`` runs, on mountain car and (with ``helicopter_runs``) the helicopter
+    (``bench_learners``; none if 0)."""
     task = make(TASK)
     config = Config(episodes=episodes, eval_every=min(episodes, Config().eval_every)).validated()
     rows = []
@@ -502,6 +539,16 @@ def run_benchmark(
         log(
             f"  {row['algo']} runs {row['runs']}: {row['env_steps_per_s']:.3g} steps/s "
             f"({row['vs_offer']:.2f}x offer's)"
+        )
+    learner_rows = bench_learners(task, config, learner_runs) if learner_runs else []
+    if learner_runs and helicopter_runs:
+        heli = make("helicopter-gust")
+        heli_config = heli.defaults.replace(episodes=500, eval_every=500)
+        learner_rows += bench_learners(heli, heli_config, learner_runs)
+    for row in learner_rows:
+        log(
+            f"  {row['task']} {row['algo']} learner {row['learner']} runs {row['runs']}: "
+            f"{row['env_steps_per_s']:.3g} steps/s ({row['vs_paper']:.2f}x the paper's learner)"
         )
     mlp_rows = []
     for primary, mlp_r in [("newton", r) for r in mlp_runs] + [("adam", r) for r in mlp_adam_runs]:
@@ -538,6 +585,7 @@ def run_benchmark(
         "machine": machine(),
         "offer": rows + mlp_rows,
         "methods": methods,
+        "learners": learner_rows,
         "numpy": numpy_peer,
         "gymnasium": gym_peer,
         "ratios_at_runs": ref["runs"],
@@ -599,6 +647,23 @@ def format_table(result: dict[str, Any]) -> str:
             lines.append(
                 f"| {row['algo']} | {row['episodes_per_iteration']} | "
                 f"{row['env_steps_per_s']:,.0f} | {row['vs_offer']:.2f}x | {row['compile_s']:.1f} |"
+            )
+    learner_rows = result.get("learners", [])
+    if learner_rows:
+        lines += [
+            "",
+            f"offer and pg under each learner at {learner_rows[0]['runs']} runs, as many episodes "
+            "per run (medians of rounds taking them in turn)",
+            "",
+            "| task | algo | learner | episodes per iteration | used env steps/s | "
+            "/ the paper's learner's | compile s |",
+            "|---|---|---|---:|---:|---:|---:|",
+        ]
+        for row in learner_rows:
+            lines.append(
+                f"| {row['task']} | {row['algo']} | {row['learner']} | "
+                f"{row['episodes_per_iteration']} | {row['env_steps_per_s']:,.0f} | "
+                f"{row['vs_paper']:.2f}x | {row['compile_s']:.1f} |"
             )
     gym = result["gymnasium"]["env_steps_per_s"]
     lines += [
