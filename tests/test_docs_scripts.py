@@ -177,6 +177,29 @@ def test_helicopter_levers(tmp_path):
 
 
 @pytest.mark.slow
+def test_pgpe_helicopter_rows(tmp_path):
+    """``python docs/pgpe/helicopter.py 2 200 --rows ...``: the start and PGPE rows (one
+    iteration of 100 episodes here), each its sampler and policy, then their table, OFFER's row
+    paired with PG's of the same step."""
+    names = ["start", "pgpe-pg-lr-0.0002", "pgpe-offer-lr-0.0002", "pgpe-offer-residual-lr-0.0002"]
+    out = run_script(DOCS / "pgpe/helicopter.py", "2", "200", "--rows", *names)
+    rows = [json.loads(line) for line in out.splitlines()]
+    assert [r["row"] for r in rows] == names
+    assert "algo" not in rows[0]  # the baseline controller, untrained
+    assert [(r["algo"], r["learner"], r["policy"]) for r in rows[1:]] == [
+        ("pg", "pgpe", "linear"),
+        ("offer", "pgpe", "linear"),
+        ("offer", "pgpe", "residual"),
+    ]
+    for r in rows:
+        assert len(r["expected"]) == 2 and all(math.isfinite(x) for x in r["expected"])
+    saved = tmp_path / "pgpe.jsonl"
+    saved.write_text(out)
+    printed = run_script(DOCS / "pgpe/helicopter.py", "--table", str(saved)).splitlines()
+    assert len(printed) == 2 + len(names) and "%" in printed[4].split("|")[-2]
+
+
+@pytest.mark.slow
 def test_robust_table(tmp_path):
     """``python docs/robust/table.py 2 robot-arm``: faithful and robust rows of OFFER and PG (and
     squashing alone), the arm's lost runs counted, and the table printed from them."""

@@ -70,6 +70,15 @@ def test_with_a_pair_s_weights_equal_the_baseline_cancels_in_mu():
 FAR = "rare=0.5,kind=0.2/0.3/0.5"  # a proposal far from p = (0.05; 0.6/0.3/0.1)
 
 
+def one_iteration(task, trainer, states):
+    """Alg. 3's loop once for every run, as ``make_train``'s chunk steps it (no evaluation)."""
+    from offer.core.rollout import rollout_batch
+
+    states, keys, z, owner = trainer.draw(states)
+    params, owner = trainer.follow(states, keys, owner)
+    return trainer.learn_batch(states, rollout_batch(keys, task, params, z, owner), keys)
+
+
 def first_steps(algo: str, runs: int, **changes) -> tuple[np.ndarray, np.ndarray]:
     """Every run's first PGPE gradient on the reach task: Newton's step at alpha = 1 and no
     damping is g / H, and H is the state's H_M after one step, so g = step x H_M."""
@@ -77,9 +86,9 @@ def first_steps(algo: str, runs: int, **changes) -> tuple[np.ndarray, np.ndarray
     config = PGPE.replace(
         algo=algo, primary="newton", alpha=1.0, damping=0.0, batch_size=1, **changes
     )
-    trainer = make_train(task, config, chunk_length=1)
+    trainer = make_train(task, config)
     states = jax.jit(jax.vmap(trainer.init))(run_keys(0, runs))
-    after, _ = jax.jit(trainer.chunk)(states)
+    after = jax.jit(lambda s: one_iteration(task, trainer, s))(states)
     step = np.asarray(after.theta - states.theta, np.float64)
     g = step * np.asarray(after.primary.mu.h_mean, np.float64)
     return g.reshape(runs, -1), expected_gradient(np.asarray(states.theta[0])).reshape(-1)
@@ -110,9 +119,14 @@ def test_each_pair_shares_z_and_keys_and_follows_mu_plus_and_minus_sigma_eps():
     task = reach_task()
     config = PGPE.replace(algo="offer", batch_size=4, pgpe_sigma=0.3)
     trainer = make_train(task, config)
-    states = jax.vmap(trainer.init)(run_keys(2, 3))
-    states, keys, z, owner = trainer.draw(states)
-    params, owner = trainer.follow(states, keys, owner)
+    states = jax.jit(jax.vmap(trainer.init))(run_keys(2, 3))
+
+    @jax.jit
+    def drawn(states):
+        states, keys, z, owner = trainer.draw(states)
+        return (states, keys, z, *trainer.follow(states, keys, owner))
+
+    states, keys, z, params, owner = drawn(states)
     assert keys.shape[0] == z.shape[0] == 3 * 4 * 2 and owner.tolist() == list(range(24))
     np.testing.assert_array_equal(keys[::2], keys[1::2])
     np.testing.assert_array_equal(z[::2], z[1::2])
@@ -271,9 +285,14 @@ def test_a_pair_without_a_perturbation_flies_the_same_episode_bit_for_bit():
 
     task = reach_task(sigma_a=0.5)
     trainer = make_train(task, PGPE.replace(algo="offer", batch_size=6))
-    states = jax.vmap(trainer.init)(run_keys(3, 2))
-    states, keys, z, owner = trainer.draw(states)
-    trajs = rollout_batch(keys, task, states.theta, z, owner)
+    states = jax.jit(jax.vmap(trainer.init))(run_keys(3, 2))
+
+    @jax.jit
+    def rolled(states):
+        states, keys, z, owner = trainer.draw(states)
+        return rollout_batch(keys, task, states.theta, z, owner)
+
+    trajs = rolled(states)
     for leaf in jax.tree.leaves(trajs):
         np.testing.assert_array_equal(leaf[::2], leaf[1::2])
     assert len(set(np.asarray(trajs.action[::2]).ravel().tolist())) == 2 * 6 * 2

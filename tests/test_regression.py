@@ -40,7 +40,13 @@ TASKS = (
     "robot-arm",
     "robot-arm-continuous",
 )
-CASES = [(name, algo) for name in TASKS for algo in ("offer", "pg")]
+# pg's cases check the same loop as offer's with f = p fixed: in the slow suite (CI runs it), so
+# that the default suite fits its five minutes (docs/testing.md)
+CASES = [
+    (name, algo) if algo == "offer" else pytest.param(name, algo, marks=pytest.mark.slow)
+    for name in TASKS
+    for algo in ("offer", "pg")
+]
 
 
 @pytest.mark.parametrize(("name", "algo"), CASES)

@@ -3,20 +3,26 @@
 Each row trains RUNS runs (seed 0) for EPISODES episodes per run: EPISODES / (2 x pairs)
 iterations of ``pairs`` antithetic pairs, then evaluates every run's final mean policy with 100
 episodes per stratum (``studies.helicopter.final_strata``) and prints one JSON line per row with
-the fields of docs/helicopter/levers.py, whose ``--table`` prints the markdown table:
+the fields of docs/helicopter/levers.py; ``--table`` prints the markdown table of saved rows
+(the row ``start`` is the baseline controller, evaluated the same way):
 
     python docs/pgpe/helicopter.py [RUNS [EPISODES]] [--rows NAME ...] > docs/pgpe/helicopter.jsonl
-    python docs/helicopter/levers.py --table docs/pgpe/helicopter.jsonl
+    python docs/pgpe/helicopter.py --table docs/pgpe/helicopter.jsonl
 """
 
 import argparse
 import json
+import sys
 import time
+from pathlib import Path
 
+import jax
 import numpy as np
 
 import offer
+from offer.experiment.stats import mean_se
 from offer.studies.helicopter import final_strata
+from offer.tasks.mlp import with_residual
 
 PGPE = {"learner": "pgpe", "primary": "adam", "batch_size": 50, "pgpe_sigma": 0.01}
 ROWS = {  # name: (algo, config changes)
@@ -29,14 +35,28 @@ ROWS = {  # name: (algo, config changes)
         "offer",
         {**PGPE, "adam_lr": 2e-4, "defensive": 0.1, "trust_ratio": 3.0},
     ),
+    "pgpe-offer-sigma-0.003-lr-0.0002": ("offer", {**PGPE, "adam_lr": 2e-4, "pgpe_sigma": 0.003}),
+    "pgpe-offer-sigma-0.03-lr-0.0002": ("offer", {**PGPE, "adam_lr": 2e-4, "pgpe_sigma": 0.03}),
+    "pgpe-offer-pairs-25-lr-0.0002": ("offer", {**PGPE, "adam_lr": 2e-4, "batch_size": 25}),
+    "pgpe-offer-pairs-100-lr-0.0002": ("offer", {**PGPE, "adam_lr": 2e-4, "batch_size": 100}),
+    "pgpe-offer-sigma-adapted-lr-0.0002": (
+        "offer",
+        {**PGPE, "adam_lr": 2e-4, "pgpe_sigma_lr": 0.01},
+    ),
+    "pgpe-offer-newton-alpha-0.1": ("offer", {**PGPE, "primary": "newton", "alpha": 0.1}),
+    "pgpe-pg-residual-lr-0.0002": ("pg", {**PGPE, "adam_lr": 2e-4, "policy": "residual"}),
+    "pgpe-offer-residual-lr-0.0002": ("offer", {**PGPE, "adam_lr": 2e-4, "policy": "residual"}),
 }
+POLICIES = {"linear": lambda t: t, "residual": with_residual}
 START = 2792  # the baseline controller's expected cost (docs/helicopter/README.md)
 
 
 def row(name: str, runs: int, episodes: int, episodes_per_stratum: int = 100) -> dict:
     """Train and evaluate one row."""
     algo, changes = ROWS[name]
-    task = offer.make("helicopter-gust")
+    changes = dict(changes)
+    policy = changes.pop("policy", "linear")
+    task = POLICIES[policy](offer.make("helicopter-gust"))
     iterations = episodes // (2 * changes["batch_size"])
     config = task.defaults.replace(
         algo=algo, episodes=iterations, eval_every=max(1, iterations // 10), **changes
@@ -49,7 +69,7 @@ def row(name: str, runs: int, episodes: int, episodes_per_stratum: int = 100) ->
         "row": name,
         "algo": algo,
         **changes,
-        "policy": "linear",
+        "policy": policy,
         "runs": runs,
         "episodes": episodes,
         "expected": final.combined.tolist(),
@@ -67,14 +87,80 @@ def row(name: str, runs: int, episodes: int, episodes_per_stratum: int = 100) ->
     }
 
 
+def start_row(runs: int, episodes_per_stratum: int = 100) -> dict:
+    """The baseline controller (the policy's initial theta), evaluated as the rows are."""
+    task = offer.make("helicopter-gust")
+    theta = jax.vmap(task.policy.init)(jax.random.split(jax.random.PRNGKey(0), runs))
+    final = final_strata(task, theta, episodes=episodes_per_stratum)
+    return {
+        "row": "start",
+        "runs": runs,
+        "expected": final.combined.tolist(),
+        "calm": final.cost[:, 0].tolist(),
+        "gust": final.cost[:, 1].tolist(),
+        "crashed_calm": final.crashed[:, 0].tolist(),
+        "crashed_gust": final.crashed[:, 1].tolist(),
+    }
+
+
+def table(rows: list[dict]) -> str:
+    """The markdown table: mean ± s.e. over runs, and each non-pg row against the pg row of
+    the same step size and policy, paired by seed (negative: better than pg)."""
+    by_name = {r["row"]: r for r in rows}
+    lines = [
+        "| row | expected cost | calm | gust | crashed in gusts | in calm | ESS/n last | "
+        "minus pgpe-pg, paired: expected, gust crashes |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+
+    def cell(x: list[float], digits: int = 0) -> str:
+        mean, se = mean_se(np.asarray(x))
+        return f"{mean:,.{digits}f} ± {se:,.{digits}f}"
+
+    for r in rows:
+        lr = r.get("adam_lr")
+        partner = next(
+            (
+                by_name[n]
+                for n, (a, c) in ROWS.items()
+                if a == "pg"
+                and n in by_name
+                and c.get("adam_lr") == lr
+                and c.get("policy", "linear") == r.get("policy", "linear")
+            ),
+            None,
+        )
+        paired = ""
+        if partner is not None and r.get("algo") not in (None, "pg"):
+            cost = np.asarray(r["expected"]) - np.asarray(partner["expected"])
+            crash = np.asarray(r["crashed_gust"]) - np.asarray(partner["crashed_gust"])
+            (dc, sc), (dk, sk) = mean_se(cost), mean_se(crash)
+            paired = f"{dc:+,.0f} ± {sc:,.0f}, {dk:+.1%} ± {sk:.1%}"
+        ess = f"{np.median(r['ess_final']):.2f}" if "ess_final" in r else ""
+        lines.append(
+            f"| {r['row']} | {cell(r['expected'])} | {cell(r['calm'])} | {cell(r['gust'])} | "
+            f"{np.mean(r['crashed_gust']):.1%} | {np.mean(r['crashed_calm']):.1%} | {ess} | "
+            f"{paired} |"
+        )
+    return "\n".join(lines)
+
+
 def main() -> None:
-    """Train and evaluate the rows asked for (all by default), one JSON line each."""
+    """Train and evaluate the rows asked for (all by default), one JSON line each; or print
+    the table of saved rows (``--table FILE``)."""
+    if sys.argv[1:2] == ["--table"]:
+        lines = [line for f in sys.argv[2:] for line in Path(f).read_text().splitlines()]
+        print(table([json.loads(line) for line in lines if line.strip()]))
+        return
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("runs", nargs="?", type=int, default=8)
     parser.add_argument("episodes", nargs="?", type=int, default=10_000)
-    parser.add_argument("--rows", nargs="+", choices=list(ROWS), default=list(ROWS))
+    parser.add_argument("--rows", nargs="+", choices=["start", *ROWS], default=list(ROWS))
     args = parser.parse_args()
     for name in args.rows:
+        if name == "start":
+            print(json.dumps(start_row(args.runs)), flush=True)
+            continue
         print(json.dumps(row(name, args.runs, args.episodes)), flush=True)
 
 
