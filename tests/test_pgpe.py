@@ -321,3 +321,17 @@ def test_alg5_on_the_pairs_gradients_learns_the_trace_minimising_proposal():
         per_run = values.mean(axis=1)
         se = per_run.std(ddof=1) / np.sqrt(per_run.shape[0])
         assert abs(per_run.mean() - fstar) < 4 * se, (per_run.mean(), fstar, se)
+
+
+@pytest.mark.slow
+def test_a_gymnasium_task_trains_with_pgpe():
+    """A host task (Gymnasium's CartPole through the adapter, a gust flag in its physics): each
+    episode follows its own perturbed parameters on the host; both episodes of every pair count."""
+    from offer.studies.bench import _host_task
+
+    task = _host_task("CartPole-v1")
+    config = PGPE.replace(algo="offer", primary="adam", batch_size=3, episodes=4, eval_every=2)
+    curves = offer.train(task, config, runs=2, seed=0)
+    assert np.all(np.isfinite(curves.penalty)) and np.all(curves.env_steps[:, -1] >= 4 * 3 * 2)
+    theta = np.asarray(curves.final_state.theta)
+    assert np.all(np.abs(theta).sum(axis=(1, 2)) > 0)  # mu moved from 0
