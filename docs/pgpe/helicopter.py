@@ -37,6 +37,9 @@ ROWS = {  # name: (algo, config changes)
     ),
     "pgpe-offer-sigma-0.003-lr-0.0002": ("offer", {**PGPE, "adam_lr": 2e-4, "pgpe_sigma": 0.003}),
     "pgpe-offer-sigma-0.03-lr-0.0002": ("offer", {**PGPE, "adam_lr": 2e-4, "pgpe_sigma": 0.03}),
+    "pgpe-pg-sigma-0.003-lr-0.0002": ("pg", {**PGPE, "adam_lr": 2e-4, "pgpe_sigma": 0.003}),
+    "pgpe-offer-sigma-0.001-lr-0.0002": ("offer", {**PGPE, "adam_lr": 2e-4, "pgpe_sigma": 0.001}),
+    "pgpe-pg-sigma-0.001-lr-0.0002": ("pg", {**PGPE, "adam_lr": 2e-4, "pgpe_sigma": 0.001}),
     "pgpe-offer-pairs-25-lr-0.0002": ("offer", {**PGPE, "adam_lr": 2e-4, "batch_size": 25}),
     "pgpe-offer-pairs-100-lr-0.0002": ("offer", {**PGPE, "adam_lr": 2e-4, "batch_size": 100}),
     "pgpe-offer-sigma-adapted-lr-0.0002": (
@@ -103,9 +106,20 @@ def start_row(runs: int, episodes_per_stratum: int = 100) -> dict:
     }
 
 
+SAMPLERS = ("pgpe-offer-defensive-trust-", "pgpe-fixed-is-0.5-", "pgpe-offer-")
+
+
+def pg_partner(name: str) -> str:
+    """The row with the same levers and z ~ p (the sampler's own levers dropped)."""
+    for prefix in SAMPLERS:
+        if name.startswith(prefix):
+            return "pgpe-pg-" + name.removeprefix(prefix)
+    return ""
+
+
 def table(rows: list[dict]) -> str:
-    """The markdown table: mean ± s.e. over runs, and each non-pg row against the pg row of
-    the same step size and policy, paired by seed (negative: better than pg)."""
+    """The markdown table: mean ± s.e. over runs, and each other sampler's row against the row
+    of z ~ p with the same levers, paired by seed (negative: better than z ~ p)."""
     by_name = {r["row"]: r for r in rows}
     lines = [
         "| row | expected cost | calm | gust | crashed in gusts | in calm | ESS/n last | "
@@ -118,18 +132,7 @@ def table(rows: list[dict]) -> str:
         return f"{mean:,.{digits}f} ± {se:,.{digits}f}"
 
     for r in rows:
-        lr = r.get("adam_lr")
-        partner = next(
-            (
-                by_name[n]
-                for n, (a, c) in ROWS.items()
-                if a == "pg"
-                and n in by_name
-                and c.get("adam_lr") == lr
-                and c.get("policy", "linear") == r.get("policy", "linear")
-            ),
-            None,
-        )
+        partner = by_name.get(pg_partner(r["row"]))
         paired = ""
         if partner is not None and r.get("algo") not in (None, "pg"):
             cost = np.asarray(r["expected"]) - np.asarray(partner["expected"])
