@@ -338,3 +338,30 @@ def test_compare_counts_episodes_per_run_for_a_batched_algorithm(tmp_path):
         "epopt": ("40", "20"),
     }
     assert "stopped" not in (tmp_path / "out" / "compare.md").read_text()
+
+
+def test_a_learner_in_the_grid_brings_its_defaults_and_the_task_s_budget():
+    """``learner = ["paper", "pgpe"]`` in the grid: the pgpe cell gets 50 pairs and Adam, and
+    the task's 10,000 episodes (eval every 250) become 100 iterations (eval every 2); an
+    explicit [config] value is kept; with ``budget = "episodes"`` both count episodes."""
+    from offer.experiment.sweep.local import cell_configs
+
+    spec = parse_spec({"tasks": ["robot-arm"], "grid": {"learner": ["paper", "pgpe"]}})
+    paper, pgpe = (cell_configs(spec, cell)[0] for cell in spec.cells())
+    assert (paper.learner, paper.episodes, paper.batch_size) == ("paper", 10_000, 1)
+    assert (pgpe.learner, pgpe.batch_size, pgpe.primary) == ("pgpe", 50, "adam")
+    assert (pgpe.episodes, pgpe.eval_every) == (100, 2)
+    kept = parse_spec(
+        {"tasks": ["robot-arm"], "config": {"episodes": 30}, "grid": {"learner": ["pgpe"]}}
+    )
+    assert cell_configs(kept, kept.cells()[0])[0].episodes == 30
+    counted = parse_spec(
+        {
+            "tasks": ["robot-arm"],
+            "budget": "episodes",
+            "config": {"episodes": 2000, "eval_every": 200, "batch_size": 10},
+            "grid": {"learner": ["pgpe"]},
+        }
+    )
+    config = cell_configs(counted, counted.cells()[0])[0]
+    assert (config.episodes, config.eval_every, config.batch_size) == (100, 10, 10)
