@@ -27,15 +27,19 @@ def _to_reference(traj, j):
     [
         ("mountain-car-unaliased", {"algo": "offer"}),
         ("mountain-car-aliased", {"algo": "offer", "batch_size": 2, "gamma": 0.99}),
-        (
+        pytest.param(  # the slow suite: three of the six cases (docs/testing.md)
             "mountain-car-aliased",
             {"algo": "pg", "alpha_schedule": "robbins-monro", "alpha_tau": 3.0},
+            marks=pytest.mark.slow,
         ),
         ("mountain-car-unaliased", {"algo": "offer", "critic": "ac", "batch_size": 2}),
-        ("mountain-car-unaliased", {"algo": "offer", "damping": 0.0}),
-        (
+        pytest.param(
+            "mountain-car-unaliased", {"algo": "offer", "damping": 0.0}, marks=pytest.mark.slow
+        ),
+        pytest.param(
             "mountain-car-aliased",
             {"algo": "pg", "critic": "ac", "gamma": 0.95, "critic_lambda": 0.5},
+            marks=pytest.mark.slow,
         ),
     ],
 )

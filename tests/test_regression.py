@@ -40,10 +40,14 @@ TASKS = (
     "robot-arm",
     "robot-arm-continuous",
 )
-# pg's cases check the same loop as offer's with f = p fixed: in the slow suite (CI runs it), so
-# that the default suite fits its five minutes (docs/testing.md)
+# in the default suite: offer on mountain car (unaliased) and both arms; pg's cases (the same
+# loop with f = p fixed) and mountain car's other two feature sets (the same environment) in the
+# slow suite, which CI runs, so that the default suite fits its five minutes (docs/testing.md)
+DEFAULT = {"mountain-car-unaliased", "robot-arm", "robot-arm-continuous"}
 CASES = [
-    (name, algo) if algo == "offer" else pytest.param(name, algo, marks=pytest.mark.slow)
+    (name, algo)
+    if algo == "offer" and name in DEFAULT
+    else pytest.param(name, algo, marks=pytest.mark.slow)
     for name in TASKS
     for algo in ("offer", "pg")
 ]

@@ -598,6 +598,28 @@ def run_benchmark(
     }
 
 
+def format_learners(rows: list[dict[str, Any]]) -> list[str]:
+    """The learner rows' lines of the table (none without rows)."""
+    if not rows:
+        return []
+    lines = [
+        "",
+        f"offer and pg under each learner at {rows[0]['runs']} runs, as many episodes per run "
+        "(medians of rounds taking them in turn)",
+        "",
+        "| task | algo | learner | episodes per iteration | used env steps/s | "
+        "/ the paper's learner's | compile s |",
+        "|---|---|---|---:|---:|---:|---:|",
+    ]
+    for row in rows:
+        lines.append(
+            f"| {row['task']} | {row['algo']} | {row['learner']} | "
+            f"{row['episodes_per_iteration']} | {row['env_steps_per_s']:,.0f} | "
+            f"{row['vs_paper']:.2f}x | {row['compile_s']:.1f} |"
+        )
+    return lines
+
+
 def format_table(result: dict[str, Any]) -> str:
     """The benchmark as a Markdown table."""
     m = result["machine"]
@@ -648,23 +670,7 @@ def format_table(result: dict[str, Any]) -> str:
                 f"| {row['algo']} | {row['episodes_per_iteration']} | "
                 f"{row['env_steps_per_s']:,.0f} | {row['vs_offer']:.2f}x | {row['compile_s']:.1f} |"
             )
-    learner_rows = result.get("learners", [])
-    if learner_rows:
-        lines += [
-            "",
-            f"offer and pg under each learner at {learner_rows[0]['runs']} runs, as many episodes "
-            "per run (medians of rounds taking them in turn)",
-            "",
-            "| task | algo | learner | episodes per iteration | used env steps/s | "
-            "/ the paper's learner's | compile s |",
-            "|---|---|---|---:|---:|---:|---:|",
-        ]
-        for row in learner_rows:
-            lines.append(
-                f"| {row['task']} | {row['algo']} | {row['learner']} | "
-                f"{row['episodes_per_iteration']} | {row['env_steps_per_s']:,.0f} | "
-                f"{row['vs_paper']:.2f}x | {row['compile_s']:.1f} |"
-            )
+    lines += format_learners(result.get("learners", []))
     gym = result["gymnasium"]["env_steps_per_s"]
     lines += [
         "",
