@@ -232,15 +232,16 @@ def test_a_stopped_pgpe_run_resumes_to_the_uninterrupted_one(tmp_path):
     [
         ([], {"learner": "pgpe", "batch_size": 50, "episodes": 100, "eval_every": 5}),
         (["--set", "batch_size=25"], {"batch_size": 25, "episodes": 200, "eval_every": 10}),
-        (["--episodes", "30"], {"batch_size": 50, "episodes": 30, "eval_every": 5}),
+        (["--episodes", "20000"], {"batch_size": 50, "episodes": 200, "eval_every": 5}),
+        (["--set", "episodes=30"], {"batch_size": 50, "episodes": 30, "eval_every": 5}),
         (["--set", "primary=newton"], {"primary": "newton", "episodes": 100}),
         (["--preset", "robust"], {"defensive": 0.1, "trust_ratio": 3.0, "episodes": 100}),
     ],
 )
 def test_the_switch_keeps_the_task_s_budget_of_episodes(flags, expected):
     """``offer run helicopter-gust --set learner=pgpe``: 50 pairs and Adam by default, and the
-    task's 10,000 episodes (eval every 500) in iterations of 2 x batch_size episodes; a value set
-    on the command line is kept as given."""
+    task's 10,000 episodes (eval every 500), or ``--episodes``, in iterations of 2 x batch_size
+    episodes; a field given with ``--set`` is kept as given (Config's own unit, iterations)."""
     from offer.cli.main import build_parser
     from offer.cli.run import _configs
 
@@ -248,7 +249,7 @@ def test_the_switch_keeps_the_task_s_budget_of_episodes(flags, expected):
     args = build_parser().parse_args(["run", "helicopter-gust", "--set", "learner=pgpe", *flags])
     for config in _configs(task, args, {}):
         assert {k: getattr(config, k) for k in expected} == expected
-        if "--episodes" not in flags:
+        if "--episodes" not in flags and "episodes=30" not in flags:
             assert config.episodes * 2 * config.batch_size == task.defaults.episodes
     paper = _configs(task, build_parser().parse_args(["run", "helicopter-gust"]), {})[0]
     assert (paper.learner, paper.episodes, paper.batch_size) == ("paper", 10_000, 1)

@@ -75,8 +75,9 @@ def _configs(task: Task, args: argparse.Namespace, record: dict[str, Any]) -> li
         base = with_algorithm(task.defaults, algo).replace(**recorded.get(algo, {}))
         base = base.preset(args.preset or "faithful")
         config = base.replace(**changes, algo=algo)
-        if config.learner != base.learner:  # the switch: the learner's defaults and budget
-            config = with_learner(config, explicit=changes)
+        if config.learner != base.learner:  # the switch: the learner's defaults and budget,
+            # --episodes and --eval-every counting episodes as the task's defaults do
+            config = with_learner(config, explicit=dict(assigned))
         configs.append(config)
         if configs[-1].primary == "newton":  # does Newton's curvature fit the policy?
             resolve_curvature(configs[-1].curvature, task.policy)
@@ -402,7 +403,13 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
         "(--set defensive=0.1 --set trust_ratio=3; docs/design.md s.11); --set overrides it",
     )
     run.add_argument("--runs", type=int, default=None, help=f"runs per algorithm (default {RUNS})")
-    run.add_argument("--episodes", type=int, default=None, help="training episodes per run")
+    run.add_argument(
+        "--episodes",
+        type=int,
+        default=None,
+        help="training episodes per run (iterations of Alg. 3; switching to a batched learner "
+        "with --set learner=pgpe divides it by the episodes per iteration)",
+    )
     run.add_argument("--seed", type=int, default=None, help="default 0")
     run.add_argument(
         "--resume", default=None, metavar="DIR", help="continue a stopped run from its checkpoints"

@@ -70,8 +70,8 @@ def rows_of(directories: list[str | Path]) -> list[dict[str, Any]]:
             configs = {c.get("algo"): c for c in config["configs"]}
             for algo, s in summary.items():
                 recorded = configs.get(algo, {})
-                m = int(recorded.get("batch_size", 1))  # draws per iteration; PGPE's are pairs
-                m *= get_learner(recorded.get("learner", "paper")).spread
+                draws = int(recorded.get("batch_size", 1))  # per iteration; PGPE's are pairs
+                m = draws * get_learner(recorded.get("learner", "paper")).spread  # episodes
                 planned = int(configs.get(algo, {}).get("episodes", s["episodes"]))
                 row: dict[str, Any] = {
                     "task": config["task"],
@@ -84,7 +84,7 @@ def rows_of(directories: list[str | Path]) -> list[dict[str, Any]]:
                     "from_sweep": from_sweep,  # the figure's labels; not in compare.csv
                     "episodes": s["episodes"] * m,  # per run; below the config's: stopped
                     "episodes_planned": planned * m,
-                    "batch_size": m,
+                    "batch_size": draws,
                     "env_steps": s["env_steps"]["mean"],
                     "wall_s": config.get("wall_time_s", {}).get(algo, math.nan),
                 }
