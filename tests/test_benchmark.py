@@ -14,6 +14,7 @@ import pytest
 
 from offer.cli import main
 from offer.core.algorithm import algorithms
+from offer.core.learner import episodes_per_iteration
 from offer.experiment.sweep.local import cell_configs, load_spec, split_entry
 from offer.studies.benchmark import (
     Method,
@@ -37,16 +38,21 @@ def test_the_benchmark_spec_parses_with_equal_episode_budgets(monkeypatch):
     assert {split_entry(a)[0] for a in spec.algos} == set(algorithms())
     assert "offer+robust" in spec.algos and spec.runs == 48 and spec.seeds == (0,)
     assert spec.budget == "episodes" and set(spec.thresholds) == set(spec.tasks)
-    assert len(spec.cells()) == 2 * len(spec.tasks)  # each task: the six, then OFFER robust
+    # each task: the six, then OFFER robust, each under the paper's learner and under PGPE
+    assert len(spec.cells()) == 4 * len(spec.tasks)
     for cell in spec.cells():
         configs = cell_configs(spec, cell)
         default = load_task(cell.task).defaults.episodes
-        assert {c.episodes * c.batch_size for c in configs} == {default}, cell.name
-        assert {c.eval_every * c.batch_size for c in configs} == {500}, cell.name
+        assert {c.episodes * episodes_per_iteration(c) for c in configs} == {default}, cell.name
+        assert {c.eval_every * episodes_per_iteration(c) for c in configs} == {500}, cell.name
         robust = cell.params.get("preset") == "robust"
         assert sorted(c.algo for c in configs) == (["offer"] if robust else sorted(algorithms()))
         if robust:
             assert (configs[0].defensive, configs[0].trust_ratio) == (0.1, 3.0)
+        learner = cell.params.get("learner", "paper")
+        assert {c.learner for c in configs} == {learner}
+        if learner == "pgpe":  # 50 pairs per iteration for every sampler, EPOpt's batch too
+            assert {c.batch_size for c in configs} == {50}
 
 
 def test_the_ranking_rule_on_paired_runs_in_closed_form():
@@ -103,6 +109,9 @@ def _toml(table: dict, prefix: str = "") -> str:
     for key, sub in table.items():
         if isinstance(sub, dict):
             lines += [f"[{prefix}{key}]", _toml(sub, f"{prefix}{key}.")]
+        if isinstance(sub, list) and sub and all(isinstance(t, dict) for t in sub):
+            lines = [line for line in lines if not line.startswith(f"{json.dumps(key)} =")]
+            lines += [part for t in sub for part in (f"[[{prefix}{key}]]", _toml(t))]
     return "\n".join(lines)
 
 
@@ -114,20 +123,26 @@ def test_the_benchmark_runs_end_to_end_at_a_tiny_budget(tmp_path, capsys):
     spec = tomllib.loads(SPEC.read_text())
     spec["tasks"], spec["runs"] = TINY_TASKS, 2
     spec["config"] = {"episodes": 40, "eval_every": 20, "eval_episodes": 2}
+    assert spec["cells"] == [{"learner": "pgpe"}]
+    spec["cells"] = [
+        {"learner": "pgpe", "batch_size": 10}
+    ]  # 20 episodes per iteration (EPOpt: >= 10)
     spec["thresholds"] = {t: v for t, v in spec["thresholds"].items() if t in TINY_TASKS}
     path = tmp_path / "tiny.toml"
     path.write_text(_toml(spec))
     out, report_dir = tmp_path / "sweep", tmp_path / "report"
     assert main(["sweep", str(path), "--out", str(out)]) == 0
-    methods = spec["algos"]
+    methods = spec["algos"] + [f"{a}+pgpe" for a in spec["algos"]]  # offer+robust+pgpe too
     # equal budgets, from the results: episodes per run = iterations x batch_size, per task
     for task in TINY_TASKS:
         per_run = {}
         for cell in out.glob(f"{task}--*"):
             for c in json.loads((cell / "config.json").read_text())["configs"]:
-                per_run[(cell.name, c["algo"])] = c["episodes"] * c["batch_size"]
+                spread = 2 if c["learner"] == "pgpe" else 1  # a pair per draw
+                per_run[(cell.name, c["algo"])] = c["episodes"] * c["batch_size"] * spread
         assert len(per_run) == len(methods) and set(per_run.values()) == {40}, per_run
         assert per_run[(f"{task}--seed=0", "epopt")] == 40
+        assert per_run[(f"{task}--batch_size=10--learner=pgpe--preset=robust--seed=0", "offer")]
     capsys.readouterr()
     assert main(["benchmark", str(out), "--out", str(report_dir)]) == 0
     text = (report_dir / "report.md").read_text()

@@ -231,6 +231,8 @@ def test_a_stopped_pgpe_run_resumes_to_the_uninterrupted_one(tmp_path):
     ("flags", "expected"),
     [
         ([], {"learner": "pgpe", "batch_size": 50, "episodes": 100, "eval_every": 5}),
+        ([], {"pgpe_sigma": 0.001, "adam_lr": 2e-4}),  # the helicopter's learner_defaults
+        (["--set", "adam_lr=0.001"], {"pgpe_sigma": 0.001, "adam_lr": 0.001}),
         (["--set", "batch_size=25"], {"batch_size": 25, "episodes": 200, "eval_every": 10}),
         (["--episodes", "20000"], {"batch_size": 50, "episodes": 200, "eval_every": 5}),
         (["--set", "episodes=30"], {"batch_size": 50, "episodes": 30, "eval_every": 5}),

@@ -365,3 +365,29 @@ def test_a_learner_in_the_grid_brings_its_defaults_and_the_task_s_budget():
     )
     config = cell_configs(counted, counted.cells()[0])[0]
     assert (config.episodes, config.eval_every, config.batch_size) == (100, 10, 10)
+
+
+@pytest.mark.parametrize(
+    "params, method, parts, label",
+    [
+        ({}, "offer", ("offer", "", "paper"), "OFFER"),
+        ({"learner": "paper"}, "offer", ("offer", "", "paper"), "OFFER"),
+        ({"preset": "robust"}, "offer+robust", ("offer", "robust", "paper"), "OFFER (robust)"),
+        ({"learner": "pgpe"}, "offer+pgpe", ("offer", "", "pgpe"), "OFFER (PGPE)"),
+        (
+            {"learner": "pgpe", "preset": "robust", "alpha": 0.1},
+            "offer+robust+pgpe",
+            ("offer", "robust", "pgpe"),
+            "OFFER (robust, PGPE)",
+        ),
+    ],
+)
+def test_a_cell_s_learner_names_its_methods_apart(params, method, parts, label):
+    """A cell under another learner gives methods of their own (``offer+pgpe``), which the
+    benchmark takes apart again and labels; the paper's learner stays unnamed."""
+    from offer.experiment.sweep.local import method_name, split_method
+    from offer.studies.benchmark import label_of
+
+    assert method_name("offer", params) == method
+    assert split_method(method) == parts
+    assert label_of(method) == label

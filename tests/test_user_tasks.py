@@ -79,6 +79,33 @@ def test_features_and_policy_must_agree():
         walk_task(envvars=Bernoulli(0.1))
 
 
+@pytest.mark.parametrize(
+    ("chosen", "message"),
+    [
+        ({"ppo-x": {}}, "learner_defaults\\['ppo-x'\\]: unknown learner 'ppo-x'"),
+        ({"pgpe": {"sigma": 0.1}}, "learner_defaults\\['pgpe'\\]: unknown config field"),
+        ({"pgpe": {"adam_lr": -1.0}}, "adam_lr must be > 0"),
+    ],
+)
+def test_a_task_s_learner_defaults_are_checked_when_it_is_built(chosen, message):
+    with pytest.raises(offer.TaskError, match=message):
+        walk_task(learner_defaults=chosen)
+
+
+def test_a_task_s_learner_defaults_come_with_the_switch_and_yield_to_explicit_fields():
+    """``with_learner``: the learner's defaults, then the task's for it, then what was given."""
+    from offer.core.learner import with_learner
+
+    task = walk_task(learner_defaults={"pgpe": {"adam_lr": 0.05, "batch_size": 5}})
+    switched = task.defaults.replace(learner="pgpe")
+    config = with_learner(switched, (), task.learner_defaults)
+    assert (config.adam_lr, config.batch_size, config.primary) == (0.05, 5, "adam")
+    assert config.episodes == task.defaults.episodes // 10  # 5 pairs: 10 episodes per iteration
+    kept = with_learner(switched.replace(adam_lr=0.2), {"adam_lr"}, task.learner_defaults)
+    assert (kept.adam_lr, kept.batch_size) == (0.2, 5)
+    assert with_learner(switched).adam_lr == task.defaults.adam_lr  # without the task's
+
+
 TASK_FILE = """
     from testkit.user_tasks import walk_task
 

@@ -77,7 +77,7 @@ def _configs(task: Task, args: argparse.Namespace, record: dict[str, Any]) -> li
         config = base.replace(**changes, algo=algo)
         if config.learner != base.learner:  # the switch: the learner's defaults and budget,
             # --episodes and --eval-every counting episodes as the task's defaults do
-            config = with_learner(config, explicit=dict(assigned))
+            config = with_learner(config, dict(assigned), task.learner_defaults)
         configs.append(config)
         if configs[-1].primary == "newton":  # does Newton's curvature fit the policy?
             resolve_curvature(configs[-1].curvature, task.policy)

@@ -11,7 +11,7 @@ by module name on the first lookup, as the algorithms are.
 from __future__ import annotations
 
 import importlib
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from typing import Any, NamedTuple, Protocol
 
@@ -109,14 +109,18 @@ def episodes_per_iteration(config: Any) -> int:
 BUDGET = ("episodes", "eval_every")  # the fields a batched learner's switch converts
 
 
-def with_learner(config: Any, explicit: Iterable[str] = ()) -> Any:
-    """``config`` (a Config whose ``learner`` is set) with the learner's ``defaults`` on every
-    field not in ``explicit``; for a batched learner, ``episodes`` and ``eval_every`` not in
-    ``explicit`` then count episodes of the task's budget, so each is divided by the episodes
-    per iteration (at least 1): ``offer run helicopter-gust --set learner=pgpe`` trains its
-    10,000 episodes whatever the pairs per step. Nothing changes for the paper's learner."""
+def with_learner(
+    config: Any, explicit: Iterable[str] = (), task: Mapping[str, Mapping[str, Any]] | None = None
+) -> Any:
+    """``config`` (a Config whose ``learner`` is set) with the learner's ``defaults``, then the
+    task's own for it (``task``: a Task's ``learner_defaults``), on every field not in
+    ``explicit``; for a batched learner, ``episodes`` and ``eval_every`` not in ``explicit`` then
+    count episodes of the task's budget, so each is divided by the episodes per iteration (at
+    least 1): ``offer run helicopter-gust --set learner=pgpe`` trains its 10,000 episodes
+    whatever the pairs per step. Nothing changes for the paper's learner."""
     learner, explicit = get_learner(config.learner), set(explicit)
-    config = config.replace(**{k: v for k, v in learner.defaults.items() if k not in explicit})
+    chosen = {**learner.defaults, **(task or {}).get(config.learner, {})}
+    config = config.replace(**{k: v for k, v in chosen.items() if k not in explicit})
     if not learner.batched:
         return config
     per = episodes_per_iteration(config)

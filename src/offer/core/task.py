@@ -19,6 +19,7 @@ from __future__ import annotations
 import os
 import traceback
 from abc import ABC, abstractmethod
+from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from typing import Any, ClassVar, Protocol, runtime_checkable
 
@@ -120,6 +121,9 @@ class Task:
     policy: Policy
     defaults: Config = field(default_factory=Config)
     description: str = ""
+    # per learner, the fields it takes on this task when chosen (``with_learner``), where they
+    # were measured better than the learner's own defaults: {"pgpe": {"adam_lr": 0.01}}
+    learner_defaults: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         validate(self)
@@ -183,6 +187,11 @@ def validate(task: Task) -> None:
         raise TaskError(f"{where}: features and policy need an int `dim`, got {dims}")
     if dims[0] != dims[1]:
         raise TaskError(f"{where}: features have dim {dims[0]} but the policy {dims[1]}")
+    for name, chosen in task.learner_defaults.items():
+        try:
+            Config(learner=name).replace(**chosen)
+        except (ConfigError, TypeError) as err:
+            raise TaskError(f"{where}: learner_defaults[{name!r}]: {err}") from None
     if is_host(env):
         return  # a host (Gymnasium) environment checks itself when it is built
     if not isinstance(env, JaxEnvironment):

@@ -224,8 +224,10 @@ def bench_learners(
     run (a batched learner's defaults, its budget converted: ``with_learner``), timed in rounds
     that take them in turn; the median rate and its ratio to the paper's learner's, same algo."""
     cases = [(a, lr) for a in ("offer", "pg") for lr in learners()]
+    tuned = task.learner_defaults
     configs = {
-        (a, lr): with_learner(with_algorithm(config, a).replace(learner=lr)) for a, lr in cases
+        (a, lr): with_learner(with_algorithm(config, a).replace(learner=lr), (), tuned)
+        for a, lr in cases
     }
     prepared = {case: prepare(task, c, runs) for case, c in configs.items()}
     rates: dict[tuple[str, str], list[float]] = {case: [] for case in cases}

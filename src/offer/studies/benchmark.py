@@ -1,9 +1,10 @@
 """The rare-event benchmark's report: every method of a sweep, per task, at an equal budget.
 
-``offer benchmark SWEEPDIR --out DIR`` reads a
-finished ``offer sweep`` (``benchmarks/rare-events.toml``, say) and writes ``report.md``, one
-figure per task and ``runs.csv`` (every run's final values). A method is an ``algos`` entry of
-the spec (``offer``, ``offer+robust``, ...); its runs are those of every seed's cell. Per task and
+``offer benchmark SWEEPDIR --out DIR`` reads a finished ``offer sweep``
+(``benchmarks/rare-events.toml``, say) and writes ``report.md``, one figure per task and
+``runs.csv`` (every run's final values). A method is an ``algos`` entry of the spec (``offer``,
+``offer+robust``, ...), ``+pgpe`` added for a cell under that learner (dashed in the figures);
+its runs are those of every seed's cell. Per task and
 method: the final expected penalty under p and per stratum, CVaR_0.1, both from the stratified
 evaluation of the saved final policies (``evaluate_strata`` with the keys of the run's last
 evaluation, so the penalties are summary.json's); the environment steps until a run first reaches
@@ -26,12 +27,19 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from offer.core.learner import get_learner
+from offer.core.learner import get_learner, learners
 from offer.errors import InputError
 from offer.experiment.record import RUNS
 from offer.experiment.stats import breakdown, fmt, fmt_like, mean_se, shown_name
-from offer.experiment.sweep.local import INDEX, SPEC_COPY, Spec, method_name, parse_spec
-from offer.experiment.sweep.local import split_entry as split_method
+from offer.experiment.sweep.local import (
+    DEFAULT_LEARNER,
+    INDEX,
+    SPEC_COPY,
+    Spec,
+    method_name,
+    parse_spec,
+    split_method,
+)
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -160,12 +168,21 @@ def steps_text(x: float) -> str:
 
 
 def label_of(method: str) -> str:
-    """A method's name in the figures: OFFER, PG baseline, OFFER (robust), epopt, ..."""
+    """A method's name in the figures: OFFER, PG baseline, OFFER (robust), OFFER (robust,
+    PGPE), epopt, ..."""
     from offer.experiment.plots import LABELS
 
-    algo, preset = split_method(method)
+    algo, preset, learner = split_method(method)
     base = LABELS.get(algo, algo)
-    return f"{base} ({preset})" if preset else base
+    extra = [preset] if preset else []
+    extra += [] if learner == DEFAULT_LEARNER else [learner.upper()]
+    return f"{base} ({', '.join(extra)})" if extra else base
+
+
+def _entry(method: str) -> str:
+    """The ``algos`` entry of a method: its name without the learner (``offer+robust``)."""
+    algo, preset, _ = split_method(method)
+    return f"{algo}+{preset}" if preset else algo
 
 
 def read_sweep(directory: Path) -> tuple[Spec, str, dict[str, Any]]:
@@ -271,8 +288,15 @@ def collect(
             m.episodes.add(int(recorded["episodes"]) * int(recorded["batch_size"]) * spread)
             m.wall_s += float(config.get("wall_time_s", {}).get(algo, math.nan))
     order = {entry: i for i, entry in enumerate(spec.algos)}
+    ranked = {name: i for i, name in enumerate(learners())}
+
+    def place(m: Method) -> tuple[int, int, int]:
+        """The spec's task order, then the learners' (the paper's first), then the algos'."""
+        learner = split_method(m.method)[2]
+        return tasks.get(m.task, 0), ranked.get(learner, 0), order.get(_entry(m.method), 0)
+
     tasks = {t: i for i, t in enumerate(spec.tasks)}
-    methods = sorted(found.values(), key=lambda m: (tasks.get(m.task, 0), order.get(m.method, 0)))
+    methods = sorted(found.values(), key=place)
     return spec, text, cells, methods
 
 
@@ -388,7 +412,10 @@ def figure_of(methods: list[Method], threshold: float) -> Figure:
 
     from offer.experiment.plots import FONT, colours_of, set_penalty_scale, steps_ticks
 
-    colours = colours_of(m.method for m in methods)
+    entries = {m.method: _entry(m.method) for m in methods}
+    by_entry = colours_of(entries.values())  # a colour per algos entry, whatever the learner
+    colours = {m: by_entry[e] for m, e in entries.items()}
+    dashed = {m: split_method(m)[2] != DEFAULT_LEARNER for m in entries}  # another learner
     fig = Figure(figsize=(15, max(4.0, 0.35 * len(methods) + 2.5)))
     ax_curve, ax_pen, ax_cvar = fig.subplots(1, 3, width_ratios=[1.6, 1, 1])
     shown = [np.array([threshold])]
@@ -398,7 +425,8 @@ def figure_of(methods: list[Method], threshold: float) -> Figure:
         se = np.nan_to_num(se)
         low = np.maximum(mean - se, 0.0) if np.all(penalty >= 0) else mean - se  # stop at 0
         x = steps.mean(axis=0)
-        ax_curve.plot(x, mean, color=colours[m.method], label=label_of(m.method))
+        style = "--" if dashed[m.method] else "-"
+        ax_curve.plot(x, mean, style, color=colours[m.method], label=label_of(m.method))
         ax_curve.fill_between(x, low, mean + se, color=colours[m.method], alpha=0.12)
         shown.append(mean)
     ax_curve.axhline(threshold, color="grey", linestyle="--", linewidth=1, label="threshold")
@@ -423,7 +451,8 @@ def figure_of(methods: list[Method], threshold: float) -> Figure:
             mean, se = (float(v) for v in mean_se(x))
             se = 0.0 if math.isnan(se) else se
             low = min(se, mean) if np.all(x >= 0) else se  # a bar stops at 0
-            ax.errorbar(mean, i, xerr=[[low], [se]], fmt="o", color=colours[m.method], capsize=3)
+            marker = "s" if dashed[m.method] else "o"
+            ax.errorbar(mean, i, xerr=[[low], [se]], fmt=marker, color=colours[m.method], capsize=3)
             ax.plot(float(np.median(x)), i, "D", mfc="none", color=colours[m.method], ms=7)
             values += [mean - low, mean + se, float(np.median(x))]
         set_penalty_scale(ax, values, axis="x")
@@ -551,7 +580,8 @@ def report(
         by_task.setdefault(m.task, []).append(m)
     within = f"within {WITHIN:g} s.e."
     lines = [
-        f"# Rare-event benchmark: {len(by_task)} task(s) x {len(spec.algos)} method(s)",
+        f"# Rare-event benchmark: {len(by_task)} task(s) x {len({m.method for m in methods})} "
+        "method(s)",
         "",
         f"Written by `offer benchmark` (`offer.studies.benchmark`) from the sweep "
         f"`{directory.name}` (its spec is at the end); not edited by hand.",

@@ -98,6 +98,9 @@ HOVER_SIGMA = 0.02  # the policy's exploration noise on each of the four control
 # helicopter-gust (16 runs, 10,000 episodes, seed 0; docs/helicopter/README.md); at 0.05 both do
 HOVER_ALPHA = 0.001
 GUST = Gust(speed=15.0, duration=4.0, earliest=5.0, latest=45.0)
+# PGPE on the helicopter: the best sigma of the levers (0.01, 0.003, 0.001 at Adam 0.0002) and
+# that step, which beat Adam 0.001 (docs/pgpe/README.md, helicopter-gust, 8 runs, seed 0)
+HOVER_PGPE = {"pgpe_sigma": 0.001, "adam_lr": 2e-4}
 
 
 def _helicopter(gust: bool) -> Task:
@@ -119,6 +122,7 @@ def _helicopter(gust: bool) -> Task:
         features=features,
         policy=LinearGaussian(features.dim, 4, sigma=HOVER_SIGMA, initial=BASELINE_GAINS),
         defaults=Config(alpha=HOVER_ALPHA, eval_every=500),
+        learner_defaults={"pgpe": HOVER_PGPE},
         description=f"beyond the paper: XCell Tempest hovering for {HOVER_STEPS // 10} s in a"
         f" static wind ~ N(0, {5 * HOVER_WIND_STD:g} m/s) per axis{what}; linear Gaussian"
         " policy on the 12 observations and a bias, from the competition's baseline controller",

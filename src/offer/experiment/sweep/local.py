@@ -8,7 +8,9 @@ A spec (TOML, read with ``tomllib``) names ``tasks`` (built-in names, ``file.py:
 
 An ``algos`` entry may name a preset, ``offer+robust``: such entries train in cells of their own
 (each point again with ``preset`` among its parameters), since a results directory holds one
-run of each algorithm. ``budget = "episodes"`` makes ``episodes`` and ``eval_every`` count
+run of each algorithm. A point that sets ``learner`` (``[[cells]]`` with ``learner = "pgpe"``)
+trains every algorithm under that learner: the benchmark's methods ``offer+pgpe``, ``pg+pgpe``,
+... (``method_name``). ``budget = "episodes"`` makes ``episodes`` and ``eval_every`` count
 episodes, not iterations: each algorithm's are divided by its ``batch_size`` (EPOpt's 20), so
 that every algorithm of a task trains on as many episodes per run. ``[thresholds]`` (a penalty
 per task) is for the benchmark report (``offer.studies.benchmark``); the sweep only checks it.
@@ -61,6 +63,8 @@ KEYS = {
 }
 BUDGETS = ("iterations", "episodes")  # what ``episodes`` and ``eval_every`` count
 PRESET = "preset"  # the parameter that names an algos entry's preset (offer+robust)
+LEARNER = "learner"  # the Config field of a cell's learner (a [grid] or [[cells]] may set it)
+DEFAULT_LEARNER = Config().learner  # a method's name leaves the paper's learner out
 
 
 class SweepError(InputError):
@@ -109,9 +113,21 @@ def split_entry(entry: str) -> tuple[str, str]:
 
 
 def method_name(algo: str, params: dict[str, Any]) -> str:
-    """The ``algos`` entry a cell's algorithm came from: ``offer``, or ``offer+robust`` in a
-    cell whose parameters name a preset."""
-    return f"{algo}+{params[PRESET]}" if params.get(PRESET) else algo
+    """A cell's algorithm as a method of the benchmark: its ``algos`` entry (``offer``, or
+    ``offer+robust`` in a cell whose parameters name a preset), then ``+pgpe`` where the cell's
+    parameters choose a learner other than the paper's (``offer+robust+pgpe``)."""
+    learner = params.get(LEARNER, DEFAULT_LEARNER)
+    parts = [algo, params.get(PRESET, ""), "" if learner == DEFAULT_LEARNER else learner]
+    return "+".join(p for p in parts if p)
+
+
+def split_method(method: str) -> tuple[str, str, str]:
+    """A method's name (``method_name``) as (algorithm, preset, learner): ``offer+robust+pgpe``
+    -> ("offer", "robust", "pgpe"); ``pg`` -> ("pg", "", "paper")."""
+    algo, *rest = method.split("+")
+    preset = next((r for r in rest if r in PRESETS), "")
+    learner = next((r for r in rest if r not in PRESETS), DEFAULT_LEARNER)
+    return algo, preset, learner
 
 
 @dataclass(frozen=True)
@@ -338,7 +354,7 @@ def cell_configs(spec: Spec, cell: Cell) -> list[Config]:
         base = with_algorithm(task.defaults, a).preset(preset)
         config = base.replace(**fields)
         if config.learner != base.learner:  # the switch: the learner's defaults and budget
-            config = with_learner(config, explicit)
+            config = with_learner(config, explicit, task.learner_defaults)
         configs.append(config)
     return [_per_episode(c, cell) for c in configs] if spec.budget == "episodes" else configs
 
