@@ -75,6 +75,14 @@ class Config:
     active_rate: float = 0.1  # active-is: the weight of each batch in the proposal's statistics
     pgpe_sigma: float = 0.01  # pgpe: the hyper-policy's initial std of every parameter
     pgpe_sigma_lr: float = 0.0  # pgpe: Adam's step on log sigma; 0: sigma stays pgpe_sigma
+    # ppo (PureJaxRL's ppo_continuous_action defaults; Adam's step is adam_lr, 3e-4 under ppo)
+    ppo_epochs: int = 4  # ppo: epochs of Adam over each batch
+    ppo_minibatches: int = 32  # ppo: minibatches per epoch, of the batch's steps
+    ppo_clip: float = 0.2  # ppo: epsilon of the ratio's clip, [1 - eps, 1 + eps]
+    ppo_lambda: float = 0.95  # ppo: GAE's lambda
+    ppo_vf_coef: float = 0.5  # ppo: the value loss's weight
+    ppo_ent_coef: float = 0.0  # ppo: the entropy bonus's weight
+    ppo_max_grad_norm: float = 0.5  # ppo: global-norm clip of each minibatch's gradient
     eval_every: int = 250
     eval_episodes: int = 10
 
@@ -136,6 +144,17 @@ class Config:
             raise ConfigError(
                 f"pgpe_sigma_lr must be >= 0 (0: sigma fixed), got {self.pgpe_sigma_lr}"
             )
+        for name in ("ppo_epochs", "ppo_minibatches"):
+            if getattr(self, name) < 1:
+                raise ConfigError(f"{name} must be >= 1, got {getattr(self, name)}")
+        for name in ("ppo_clip", "ppo_max_grad_norm"):
+            if not getattr(self, name) > 0:
+                raise ConfigError(f"{name} must be > 0, got {getattr(self, name)}")
+        if not 0.0 <= self.ppo_lambda <= 1.0:
+            raise ConfigError(f"ppo_lambda must be in [0, 1], got {self.ppo_lambda}")
+        for name in ("ppo_vf_coef", "ppo_ent_coef"):
+            if getattr(self, name) < 0:
+                raise ConfigError(f"{name} must be >= 0, got {getattr(self, name)}")
         if self.damping < 0:
             raise ConfigError(f"damping must be >= 0, got {self.damping}")
         if not 0.0 < self.gamma <= 1.0:

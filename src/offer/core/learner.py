@@ -10,6 +10,7 @@ by module name on the first lookup, as the algorithms are.
 
 from __future__ import annotations
 
+import dataclasses
 import importlib
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
@@ -18,7 +19,7 @@ from typing import Any, NamedTuple, Protocol
 import jax
 import jax.numpy as jnp
 
-from offer.policies import Params
+from offer.policies import Params, Policy
 
 
 class Step(NamedTuple):
@@ -58,8 +59,13 @@ class Learner(Protocol):
     defaults: dict[str, Any]  # fields the learner sets when chosen (PGPE's pairs per step)
     batched: bool  # an iteration is a batch of episodes by design: a task's budget converts
 
+    def policy(self, policy: Policy) -> Policy:
+        """The policy this learner trains from the task's (PPO's learns a Gaussian's log std)."""
+        ...
+
     def build(self, task: Any, config: Any) -> Learning:
-        """The learner's pure functions on ``task`` (a Task) under ``config`` (a Config)."""
+        """The learner's pure functions on ``task`` (a Task whose policy is ``policy``'s)
+        under ``config`` (a Config)."""
         ...
 
 
@@ -99,6 +105,13 @@ def learners() -> tuple[str, ...]:
 def get_learner(name: str) -> Learner:
     """The registered learner called ``name`` (``Config.validated`` has checked it exists)."""
     return _table()[name]
+
+
+def trained_task(task: Any, learner: str) -> Any:
+    """``task`` (a Task) as the learner called ``learner`` trains it: with the learner's policy
+    (PPO's learned log std), or ``task`` itself. Training, evaluation and saved policies use it."""
+    policy = get_learner(learner).policy(task.policy)
+    return task if policy is task.policy else dataclasses.replace(task, policy=policy)
 
 
 def episodes_per_iteration(config: Any) -> int:

@@ -37,7 +37,7 @@ from offer.core.diagnostics import (
     weight_stats_init,
 )
 from offer.core.evaluate import combine_strata, combined_se, evaluate_strata
-from offer.core.learner import get_learner
+from offer.core.learner import get_learner, trained_task
 from offer.core.rollout import Trajectory, rollout_batch
 from offer.core.secondary import (
     GradNorms,
@@ -108,6 +108,7 @@ def make_train(task: Task, config: Config, chunk_length: int | None = None) -> T
     ``chunk`` runs ``chunk_length`` iterations (default ``config.eval_every``) then evaluates.
     """
     chunk_length = config.eval_every if chunk_length is None else chunk_length
+    task = trained_task(task, config.learner)  # the learner's policy (PPO's learned log std)
     envvars, policy = task.envvars, task.policy
     algorithm = get_algorithm(config.algo)
     optimizer = optax.adam(config.proposal_lr, b1=config.proposal_b1, b2=config.proposal_b2)

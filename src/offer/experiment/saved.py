@@ -18,6 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from offer.core.evaluate import combine_strata, combined_se, evaluate_strata
+from offer.core.learner import trained_task
 from offer.core.memory import check_evaluation_memory
 from offer.core.task import Task, is_host, observation_size
 from offer.envvars import Product, importance_weight
@@ -175,11 +176,19 @@ class SavedProposal:
         return dict(zip(self.envvars.report_names(), values.tolist(), strict=True))
 
 
+def learner_of(out: str | Path, algo: str) -> str:
+    """The learner ``algo`` was trained with in the results directory ``out`` (config.json;
+    results from before learners were an axis: the paper's)."""
+    configs = read_record(out).get("configs", [])
+    found = [c for c in configs if isinstance(c, dict) and c.get("algo") == algo]
+    return str(found[0].get("learner", "paper")) if found else "paper"
+
+
 def load_policy(out: str | Path, algo: str = "offer", run: int = 0) -> SavedPolicy:
     """Run ``run``'s final policy of ``algo`` in the results directory ``out``."""
     saved = restore_params(out, algo)["theta"]
     theta = jax.tree.map(lambda x: jnp.asarray(_run(np.asarray(x), run, out)), saved)
-    return SavedPolicy(task_of(out), theta)
+    return SavedPolicy(trained_task(task_of(out), learner_of(out, algo)), theta)
 
 
 def load_proposal(out: str | Path, algo: str = "offer", run: int = 0) -> SavedProposal:
@@ -231,13 +240,14 @@ def evaluate_saved(
     for algo, n in configs.items():
         saved = restore_params(out, algo)
         theta = jax.tree.map(jnp.asarray, saved["theta"])
+        mine = trained_task(task, learner_of(out, algo))
         if "last_eval_key" not in saved["state"]:
             raise InputError(
                 f"{out} was saved by an older offer, without the key of its last evaluation"
             )
         keys = jnp.asarray(saved["state"]["last_eval_key"])
-        check_evaluation_memory(task, int(keys.shape[0]), n)
-        run = lambda k, th, n=n: evaluate_strata(k, task, th, n)  # noqa: E731
+        check_evaluation_memory(mine, int(keys.shape[0]), n)
+        run = lambda k, th, n=n, mine=mine: evaluate_strata(k, mine, th, n)  # noqa: E731
         strata = (run if is_host(task.env) else jax.jit(run))(keys, theta)
         combined = np.asarray(combine_strata(task, strata.mean))
         se = np.asarray(combined_se(task, strata.var, n))

@@ -1,6 +1,6 @@
 """The built-in learners, one module each; importing this package registers them
-(``core/learner.py``): the paper's (the default) and PGPE."""
+(``core/learner.py``): the paper's (the default), PGPE and PPO."""
 
-from offer.learners import paper, pgpe
+from offer.learners import paper, pgpe, ppo
 
-__all__ = ["paper", "pgpe"]
+__all__ = ["paper", "pgpe", "ppo"]

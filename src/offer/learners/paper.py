@@ -18,7 +18,7 @@ from offer.core.critics import make_critic
 from offer.core.learner import Learning, Step, register, squared_norms, weighted_mean
 from offer.core.primary import gradient_and_hessian, make_primary
 from offer.core.rollout import Trajectory
-from offer.policies import Params
+from offer.policies import Params, Policy
 
 
 class Paper:
@@ -28,6 +28,10 @@ class Paper:
     spread = 1
     defaults: dict[str, Any] = {}  # noqa: RUF012 - read only
     batched = False  # m = 1 episode per iteration, as in the paper
+
+    def policy(self, policy: Policy) -> Policy:
+        """The task's policy, as it is."""
+        return policy
 
     def build(self, task: Any, config: Any) -> Learning:
         """The critic and the primary step of ``config`` on ``task``'s policy."""

@@ -33,7 +33,7 @@ from offer.core.critics import Baseline, init_baseline, update_baseline
 from offer.core.learner import Learning, Step, register
 from offer.core.primary import make_primary
 from offer.core.rollout import Trajectory
-from offer.policies import Params
+from offer.policies import Params, Policy
 
 EXPLORE = 0x9E55  # folded into a pair's episode key for its perturbation eps
 
@@ -97,6 +97,10 @@ class PGPE:
     spread = 2  # an antithetic pair per draw
     defaults: dict[str, Any] = {"batch_size": 50, "primary": "adam"}  # noqa: RUF012
     batched = True
+
+    def policy(self, policy: Policy) -> Policy:
+        """The task's policy, as it is."""
+        return policy
 
     def build(self, task: Any, config: Any) -> Learning:
         """Pairs around mu, the step of ``config.primary`` on mu, Adam on log sigma."""

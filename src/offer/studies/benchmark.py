@@ -206,7 +206,7 @@ class _Evaluator:
 
     def __init__(self, episodes: int | None) -> None:
         self.episodes = episodes
-        self.cache: dict[tuple[str, int], tuple[Any, Any]] = {}
+        self.cache: dict[tuple[str, int, str], tuple[Any, Any]] = {}
 
     def __call__(self, cell: Path, algo: str, n: int) -> tuple[Any, np.ndarray, np.ndarray]:
         """(task, per-stratum means (runs, S), CVaR (runs,)) of ``algo``'s final policies."""
@@ -214,16 +214,18 @@ class _Evaluator:
         import jax.numpy as jnp
 
         from offer.core.evaluate import evaluate_strata
+        from offer.core.learner import trained_task
         from offer.core.memory import check_evaluation_memory
         from offer.core.task import is_host
         from offer.experiment.checkpoint import restore_params
-        from offer.experiment.saved import read_record, task_of
+        from offer.experiment.saved import learner_of, read_record, task_of
         from offer.tasks.loading import record_spec
 
         n = self.episodes or n
-        key = (record_spec(read_record(cell)), n)
+        learner = learner_of(cell, algo)
+        key = (record_spec(read_record(cell)), n, learner)
         if key not in self.cache:
-            task = task_of(cell)
+            task = trained_task(task_of(cell), learner)
             run = lambda k, th, task=task, n=n: evaluate_strata(k, task, th, n)  # noqa: E731
             self.cache[key] = (task, run if is_host(task.env) else jax.jit(run))
         task, run = self.cache[key]

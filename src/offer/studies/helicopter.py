@@ -17,13 +17,14 @@ import jax.numpy as jnp
 import numpy as np
 
 from offer.core.evaluate import combine_strata, evaluate_strata
+from offer.core.learner import trained_task
 from offer.core.task import Task
 from offer.core.train import Curves
 from offer.envs.helicopter import gust_at
 from offer.errors import InputError
 from offer.experiment.checkpoint import restore_params
 from offer.experiment.results import load_results
-from offer.experiment.saved import task_of
+from offer.experiment.saved import learner_of, task_of
 from offer.experiment.stats import fmt, mean_se
 
 STUDY_EPISODES = 100  # per stratum and run: crash rates to about +-5% per run
@@ -192,6 +193,11 @@ def study_dir(out: str | Path) -> Path:
         raise InputError(f"{out} holds results of {task.name}, not of a helicopter task with gusts")
     thetas, finals = {}, {}
     for algo in dict.fromkeys(curves["algo"]):
+        if trained_task(task, learner_of(out, algo)) is not task:
+            raise InputError(
+                f"{out}: {algo} was trained with the {learner_of(out, algo)} learner, whose "
+                "policy is not the task's own; the helicopter study reads the task's policies"
+            )
         thetas[algo] = jax.tree.map(jnp.asarray, restore_params(out, algo)["theta"])
         sel = curves["algo"] == algo
         last = curves["episode"][sel].max()
