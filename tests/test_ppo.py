@@ -346,3 +346,47 @@ def test_ppo_runs_bit_for_bit_again_and_with_the_trust_region():
     bounded = offer.train(task, config.replace(trust_ratio=1.0), runs=2, seed=3)
     assert np.all(np.isfinite(bounded.penalty))
     assert int(np.asarray(bounded.final_state.primary.trust.n)[0]) == 4
+
+
+@pytest.mark.slow
+def test_a_stopped_ppo_run_resumes_to_the_uninterrupted_one(tmp_path):
+    """Stopped after its first chunk and resumed from the checkpoint, a PPO run gives the
+    uninterrupted run's curves and final state (theta with its log std, Adam's state, V) bit
+    for bit; its saved policy is the learner's (a learned log std) and evaluates as trained."""
+    from offer.experiment.run import Interrupted, train_and_save
+
+    task = reach_task()
+    configs = [PPO.replace(algo="offer", batch_size=4, episodes=6, eval_every=2)]
+    spec = "testkit.reach:reach_task"
+    whole, _ = train_and_save(task, configs, 2, 0, tmp_path / "whole", spec=spec)
+    asked = iter([True])
+    with pytest.raises(Interrupted):
+        train_and_save(
+            task,
+            configs,
+            2,
+            0,
+            tmp_path / "part",
+            spec=spec,
+            checkpoint_every=1,
+            stop=lambda: next(asked),
+        )
+    resumed, _ = train_and_save(task, configs, 2, 0, tmp_path / "part", spec=spec, resume=True)
+    np.testing.assert_array_equal(resumed["offer"].penalty, whole["offer"].penalty)
+    for a, b in zip(
+        jax.tree.leaves(resumed["offer"].final_state),
+        jax.tree.leaves(whole["offer"].final_state),
+        strict=True,
+    ):
+        np.testing.assert_array_equal(a, b)
+    saved = offer.load_policy(tmp_path / "whole", "offer", 1)
+    assert isinstance(saved.task.policy, LearnedStd)
+    np.testing.assert_array_equal(
+        saved.theta["log_std"], np.asarray(whole["offer"].final_state.theta["log_std"])[1]
+    )
+    from offer.experiment.saved import evaluate_saved
+
+    table = evaluate_saved(tmp_path / "whole")
+    assert table["algos"]["offer"]["penalty"]["mean"] == pytest.approx(
+        float(np.mean(whole["offer"].penalty[:, -1])), rel=1e-5
+    )
