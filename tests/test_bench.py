@@ -37,9 +37,10 @@ def test_the_benchmark_has_robust_and_per_method_rows_next_to_the_faithful_one()
     for name in algorithms():
         assert f"| {name} | {methods[name]['episodes_per_iteration']} |" in table
     learners = {(row["algo"], row["learner"]): row for row in result["learners"]}
-    assert set(learners) == {(a, lr) for a in ("offer", "pg") for lr in ("paper", "pgpe")}
+    assert set(learners) == {(a, lr) for a in ("offer", "pg") for lr in ("paper", "pgpe", "ppo")}
     assert learners["pg", "paper"]["vs_paper"] == 1.0 and learners["pg", "pgpe"]["rates"]
     assert learners["offer", "pgpe"]["episodes_per_iteration"] == 100  # 50 pairs
+    assert learners["offer", "ppo"]["episodes_per_iteration"] == 50
     assert "| mountain-car-unaliased | offer | pgpe | 100 |" in table
 
 

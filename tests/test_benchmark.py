@@ -38,8 +38,8 @@ def test_the_benchmark_spec_parses_with_equal_episode_budgets(monkeypatch):
     assert {split_entry(a)[0] for a in spec.algos} == set(algorithms())
     assert "offer+robust" in spec.algos and spec.runs == 48 and spec.seeds == (0,)
     assert spec.budget == "episodes" and set(spec.thresholds) == set(spec.tasks)
-    # each task: the six, then OFFER robust, each under the paper's learner and under PGPE
-    assert len(spec.cells()) == 4 * len(spec.tasks)
+    # each task: the six, then OFFER robust, each under the paper's learner, PGPE and PPO
+    assert len(spec.cells()) == 6 * len(spec.tasks)
     for cell in spec.cells():
         configs = cell_configs(spec, cell)
         default = load_task(cell.task).defaults.episodes
@@ -51,7 +51,7 @@ def test_the_benchmark_spec_parses_with_equal_episode_budgets(monkeypatch):
             assert (configs[0].defensive, configs[0].trust_ratio) == (0.1, 3.0)
         learner = cell.params.get("learner", "paper")
         assert {c.learner for c in configs} == {learner}
-        if learner == "pgpe":  # 50 pairs per iteration for every sampler, EPOpt's batch too
+        if learner != "paper":  # 50 pairs or episodes per iteration, EPOpt's batch too
             assert {c.batch_size for c in configs} == {50}
 
 
@@ -123,16 +123,15 @@ def test_the_benchmark_runs_end_to_end_at_a_tiny_budget(tmp_path, capsys):
     spec = tomllib.loads(SPEC.read_text())
     spec["tasks"], spec["runs"] = TINY_TASKS, 2
     spec["config"] = {"episodes": 40, "eval_every": 20, "eval_episodes": 2}
-    assert spec["cells"] == [{"learner": "pgpe"}]
-    spec["cells"] = [
-        {"learner": "pgpe", "batch_size": 10}
-    ]  # 20 episodes per iteration (EPOpt: >= 10)
+    assert spec["cells"] == [{"learner": "pgpe"}, {"learner": "ppo"}]
+    # 10 draws per iteration (EPOpt keeps 1 in 10): 20 episodes under PGPE, 10 under PPO
+    spec["cells"] = [{"learner": lr, "batch_size": 10} for lr in ("pgpe", "ppo")]
     spec["thresholds"] = {t: v for t, v in spec["thresholds"].items() if t in TINY_TASKS}
     path = tmp_path / "tiny.toml"
     path.write_text(_toml(spec))
     out, report_dir = tmp_path / "sweep", tmp_path / "report"
     assert main(["sweep", str(path), "--out", str(out)]) == 0
-    methods = spec["algos"] + [f"{a}+pgpe" for a in spec["algos"]]  # offer+robust+pgpe too
+    methods = spec["algos"] + [f"{a}+{lr}" for lr in ("pgpe", "ppo") for a in spec["algos"]]
     # equal budgets, from the results: episodes per run = iterations x batch_size, per task
     for task in TINY_TASKS:
         per_run = {}
