@@ -63,6 +63,8 @@ def make_task() -> offer.Task:
         penalty=penalty,
         observe=("gust",),
         name="cartpole-gust",
+        # PGPE's Adam step, the best measured (docs/pgpe/README.md, "The other tasks")
+        learner_defaults={"pgpe": {"adam_lr": 0.1}},
         description="gymnax CartPole-v1 with a rare (1%) gust that pushes the pole over; "
         "a fall costs the steps lost, 100x in a gust",
     )

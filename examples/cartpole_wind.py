@@ -76,6 +76,8 @@ def make_task() -> offer.Task:
         apply=lambda params, z: params.replace(wind=WIND * z["wind"]),
         penalty=penalty,
         name="cartpole-wind",
+        # PGPE's Adam step, the best measured (docs/pgpe/README.md, "The other tasks")
+        learner_defaults={"pgpe": {"adam_lr": 0.3}},
         description="gymnax CartPole-v1 with a steady unobserved wind on the cart, "
         "Normal(0, 2.5 N); winds beyond 2 std (4.6%) make most of a good policy's falls",
     )

@@ -483,6 +483,7 @@ def make_task(
     max_steps: int | None = None,
     name: str | None = None,
     defaults: Any = None,
+    learner_defaults: Any = None,
     description: str = "",
 ) -> Task:
     """A Task over a Gymnasium env: an id for ``gymnasium.make`` or a zero-argument factory.
@@ -556,6 +557,8 @@ def make_task(
     finally:
         env.close()
     extra = {} if defaults is None else {"defaults": defaults}
+    if learner_defaults:  # a learner's fields on this task (``Task.learner_defaults``)
+        extra["learner_defaults"] = learner_defaults
     return Task(
         name=name or f"gymnasium:{label}",
         env=wrapped,

@@ -157,6 +157,7 @@ def make_task(
     max_steps: int | None = None,
     name: str | None = None,
     defaults: Any = None,
+    learner_defaults: Any = None,
     description: str = "",
 ) -> Task:
     """A Task over a gymnax environment (an id for ``gymnax.make`` or an env instance).
@@ -195,6 +196,8 @@ def make_task(
     )
     label = env_or_id if isinstance(env_or_id, str) else type(env).__name__
     extra = {} if defaults is None else {"defaults": defaults}
+    if learner_defaults:  # a learner's fields on this task (``Task.learner_defaults``)
+        extra["learner_defaults"] = learner_defaults
     return Task(
         name=name or f"gymnax:{label}",
         env=wrapped,

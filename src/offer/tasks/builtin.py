@@ -13,6 +13,12 @@ from offer.envvars import Bernoulli, Normal, Product
 from offer.features import Linear, ModulatedTileCoding, TileCoding
 from offer.policies import LinearGaussian, LinearSoftmax
 
+# PGPE's Adam step on the paper's tasks: the best of 0.003, 0.01, 0.03, 0.1 (0.3 for mountain car)
+# by the mean of OFFER's and PG's final expected penalty (8 runs, 10,000 episodes, seed 1, sigma
+# 0.01; docs/pgpe/README.md, "The other tasks"); mountain car's three tasks take unaliased's
+MOUNTAIN_CAR_PGPE = {"adam_lr": 0.1}
+ROBOT_ARM_PGPE = {"adam_lr": 0.01}
+
 
 def _mountain_car(aliased: bool) -> Task:
     """Mountain car with a rare event; aliased tasks share features across events."""
@@ -32,6 +38,7 @@ def _mountain_car(aliased: bool) -> Task:
         features=features,
         policy=LinearSoftmax(features.dim, 3),
         description=f"Figure 1{'b' if aliased else 'a'}: mountain car, P(rare)=0.01, {how}",
+        learner_defaults={"pgpe": MOUNTAIN_CAR_PGPE},
     )
 
 
@@ -51,6 +58,7 @@ def _mountain_car_4feature() -> Task:
         policy=LinearSoftmax(features.dim, 3),
         description="Figure 1c: mountain car, rare event iff both triggers (0.1 each, so P=0.01),"
         " slippery (0.2: weaker engine) and jittery (0.2: noisy velocity); rare flag observed",
+        learner_defaults={"pgpe": MOUNTAIN_CAR_PGPE},
     )
 
 
@@ -75,6 +83,7 @@ def _robot_arm() -> Task:
         description="Figure 1d: 3-joint arm reaching a target; the wall is near (x=1.2, in the"
         " way of the direct swing) with probability 0.02, else far; penalty distance, 2000 on a"
         " hit",
+        learner_defaults={"pgpe": ROBOT_ARM_PGPE},
     )
 
 
