@@ -15,10 +15,12 @@ from offer.core.learner import trained_task, with_learner
 from offer.core.rollout import Trajectory, rollout_batch
 from offer.core.train import make_train, run_keys
 from offer.learners.ppo import (
+    ValueFn,
     episode_gradients,
     gae,
     policy_loss,
     prepare,
+    value_function,
     value_loss,
     weighted_normalise,
 )
@@ -204,7 +206,11 @@ def test_the_weighted_value_regression_is_minimised_at_weighted_lstsq():
     root = np.sqrt(np.asarray(mb["weight"], np.float64))
     weighted = np.linalg.lstsq(rows * root[:, None], np.asarray(mb["target"]) * root, rcond=None)
     plain = np.linalg.lstsq(rows[mb["mask"] > 0], np.asarray(mb["target"])[mb["mask"] > 0])
-    grad = lambda phi: np.asarray(jax.grad(value_loss)(jnp.asarray(phi, jnp.float32), mb))  # noqa: E731
+    v = ValueFn(DIM)
+
+    def grad(phi):
+        return np.asarray(jax.grad(lambda q: value_loss(v, q, mb))(jnp.asarray(phi, jnp.float32)))
+
     assert np.abs(grad(weighted[0])).max() < 1e-5
     assert np.abs(grad(plain[0])).max() > 1e-2
 
@@ -258,7 +264,8 @@ def first_gradients(algo: str, runs: int, **changes) -> tuple[np.ndarray, np.nda
         def per_run(state, traj):
             traj = jax.tree.map(lambda x: x[None], traj)
             w = algorithm.weights(task.envvars, config, state.psi, traj)
-            steps, adv, _ = prepare(policy, state.theta, state.critic, traj, w, config)
+            v = value_function(policy, task.features.dim)
+            steps, adv, _ = prepare(policy, state.theta, v, state.critic, traj, w, config)
             steps["adv"] = adv.reshape(-1)
             return jax.grad(lambda th: -policy_loss(policy, th, steps, 0.2))(state.theta)
 
@@ -390,3 +397,20 @@ def test_a_stopped_ppo_run_resumes_to_the_uninterrupted_one(tmp_path):
     assert table["algos"]["offer"]["penalty"]["mean"] == pytest.approx(
         float(np.mean(whole["offer"].penalty[:, -1])), rel=1e-5
     )
+
+
+@pytest.mark.parametrize("kind", ["linear", "mlp"])
+def test_renewing_the_value_s_scale_keeps_its_values(kind):
+    """V = scale * v(s): the rescaled parameters at the new scale give the same V everywhere,
+    a network's (the output layer scaled) as a linear one's."""
+    v = ValueFn(DIM, (8, 8)) if kind == "mlp" else ValueFn(DIM)
+    params = jax.tree.map(
+        lambda x: x + 0.3 * jax.random.normal(jax.random.PRNGKey(1), x.shape), v.init()
+    )
+    idx, val = jnp.asarray([0, 2]), jnp.asarray([0.7, -1.2])
+    old, new = 3.0, 11.0
+    np.testing.assert_allclose(
+        new * v(v.rescale(params, old / new), idx, val), old * v(params, idx, val), rtol=1e-5
+    )
+    assert value_function(offer.with_mlp(reach_task(), hidden=(8, 8)).policy, 2).hidden == (8, 8)
+    assert value_function(with_learned_std(LinearGaussian(DIM, 2, 0.3)), DIM).hidden == ()

@@ -3,22 +3,23 @@
 Per iteration and run: ``batch_size`` whole episodes, episode j with z_j from the sampler and
 its weight w_j, every episode following theta (the policy's own noise on its actions; a Gaussian
 policy's log std learned, ``with_learned_std``). With r = -penalty (a reward), a value function
-V(s) = scale * phi^T x(s), linear on the task's features x and blind to z, so it estimates
-returns under p given s:
+V(s) = scale * v(s), v linear on the task's features x(s) or, for a policy with a network, a
+network of its widths on x(s) (``ValueFn``), blind to z, so it estimates returns under p given s:
 
     GAE        delta_t = r_t + gamma V(s_t+1) (1 - done_t) - V(s_t),
                A_t = delta_t + gamma lambda (1 - done_t) A_t+1   (the cap ends an episode too)
     targets    R_t = A_t + V(s_t)
     advantages normalised by their w-weighted mean and std over the batch's steps
     loss       (1/T) sum_j w_j sum_t [ -min(rho A, clip(rho, 1 +- eps) A)
-                                       + c_v (V(s)/scale - R/scale)^2 / 2 ] - c_e entropy
+                                       + c_v (v(s) - R/scale)^2 / 2 ] - c_e entropy
 
 with T the minibatch's steps, rho = pi(a|s) / pi_old(a|s); ``ppo_epochs`` epochs of
 ``ppo_minibatches`` minibatches of the batch's steps, Adam (``adam_lr``) after a global-norm
 clip (``ppo_max_grad_norm``). At theta = theta_old the loss's gradient is the IS-weighted policy
 gradient, so its mean under f is the true-p gradient (docs/design.md s.13). ``scale`` is the
-targets' weighted RMS, renewed each iteration with phi rescaled so that V is unchanged (PopArt's
-rule without the shift), which keeps the regression in units of one whatever the task's costs.
+targets' weighted RMS, renewed each iteration with v's output rescaled so that V is unchanged
+(PopArt's rule without the shift), which keeps the regression in units of one whatever the
+task's costs.
 Alg. 5 gets per episode ||g_j||^2 of g_j = sum_t grad log pi(a_jt|s_jt) A_jt at theta_old (the
 advantages before normalisation). The trust region, where set, bounds each iteration's whole
 step on theta.
@@ -26,6 +27,7 @@ step on theta.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any, NamedTuple
 
 import jax
@@ -35,19 +37,69 @@ import optax
 from offer.core.learner import Learning, Step, register, squared_norms
 from offer.core.primary import TrustState, bound_step, trust_init
 from offer.core.rollout import Trajectory
-from offer.policies import Params, Policy
+from offer.policies import MLP, Params, Policy, Residual
 from offer.policies.learned_std import LearnedStd, with_learned_std
+from offer.policies.mlp import Network
 from offer.policies.squashed import Squashed
 
 SHUFFLE = 0x5F0F  # folded into the batch's first episode key for the minibatches' permutations
+VALUE_INIT = 0x7A1E  # the key of a value network's initialisation (the same for every run)
 TINY = 1e-8  # keeps a normalisation's denominator above 0
 
 
 class Value(NamedTuple):
-    """The value function V(s) = scale * phi^T x(s) on the task's features."""
+    """The value function's state: V(s) = scale * v(params, s) (``ValueFn``)."""
 
-    phi: jax.Array  # (dim,)
+    params: Params  # a linear v's weights phi (dim,), or a network's parameters
     scale: jax.Array  # (): the targets' weighted RMS at the last fit
+
+
+@dataclass(frozen=True)
+class ValueFn:
+    """v(s) before its scale: linear on the task's features (phi^T x(s)), or for a policy with
+    a network (an MLP, the residual) a network of the same widths and activation on x(s)."""
+
+    dim: int
+    hidden: tuple[int, ...] = ()
+    activation: str = "tanh"
+
+    def init(self) -> Params:
+        """phi = 0, or the network with flax's initialisation from a fixed key, its output 0."""
+        if not self.hidden:
+            return jnp.zeros((self.dim,), jnp.float32)
+        net = self.network.init(jax.random.PRNGKey(VALUE_INIT), jnp.zeros((self.dim,)))
+        params = dict(net["params"])
+        params["out"] = jax.tree.map(jnp.zeros_like, params["out"])
+        return params
+
+    @property
+    def network(self) -> Network:
+        """The value network (hidden layers, then one output)."""
+        return Network(self.hidden, 1, self.activation, True)
+
+    def __call__(self, params: Params, idx: jax.Array, val: jax.Array) -> jax.Array:
+        """v(s) at one state's sparse features."""
+        if not self.hidden:
+            return val @ params[idx]
+        x = jnp.zeros((self.dim,), val.dtype).at[idx].add(val)
+        return self.network.apply({"params": params}, x)[0]
+
+    def rescale(self, params: Params, ratio: jax.Array) -> Params:
+        """Parameters whose v is ``ratio`` times this one's (the output layer scaled)."""
+        if not self.hidden:
+            return params * ratio
+        return {**params, "out": jax.tree.map(lambda x: x * ratio, params["out"])}
+
+
+def value_function(policy: Policy, dim: int) -> ValueFn:
+    """The value function for ``policy`` (``ValueFn``): a network where the policy has one."""
+    inner = policy
+    while isinstance(inner, Squashed | LearnedStd):
+        inner = inner.inner
+    network = inner.network if isinstance(inner, Residual) else inner
+    if isinstance(network, MLP):
+        return ValueFn(dim, network.hidden, network.activation)
+    return ValueFn(dim)
 
 
 class PPOState(NamedTuple):
@@ -55,11 +107,6 @@ class PPOState(NamedTuple):
 
     opt: optax.OptState
     trust: TrustState
-
-
-def value_at(phi: jax.Array, idx: jax.Array, val: jax.Array) -> jax.Array:
-    """phi^T x(s) at one state's sparse features (V / scale)."""
-    return val @ phi[idx]
 
 
 def gae(
@@ -122,20 +169,26 @@ def policy_loss(policy: Policy, theta: Params, mb: dict[str, jax.Array], clip: f
     return -jnp.sum(mb["weight"] * clipped_surrogate(logp, mb["logp"], mb["adv"], clip)) / n
 
 
-def value_loss(phi: jax.Array, mb: dict[str, jax.Array]) -> jax.Array:
-    """(1/T) sum w (phi^T x - R / scale)^2 / 2 over a minibatch's steps: weighted regression."""
+def value_loss(v: ValueFn, params: Params, mb: dict[str, jax.Array]) -> jax.Array:
+    """(1/T) sum w (v(s) - R / scale)^2 / 2 over a minibatch's steps: weighted regression."""
     n = jnp.maximum(jnp.sum(mb["mask"]), 1.0)
-    v = jax.vmap(value_at, (None, 0, 0))(phi, mb["idx"], mb["val"])
-    return 0.5 * jnp.sum(mb["weight"] * (v - mb["target"]) ** 2) / n
+    values = jax.vmap(v, (None, 0, 0))(params, mb["idx"], mb["val"])
+    return 0.5 * jnp.sum(mb["weight"] * (values - mb["target"]) ** 2) / n
 
 
 def prepare(
-    policy: Policy, theta: Params, value: Value, trajs: Trajectory, w: jax.Array, config: Any
+    policy: Policy,
+    theta: Params,
+    v: ValueFn,
+    value: Value,
+    trajs: Trajectory,
+    w: jax.Array,
+    config: Any,
 ) -> tuple[dict[str, jax.Array], jax.Array, Value]:
     """A batch's steps for the epochs, flat (advantages normalised, targets in the new scale),
     each episode's GAE advantages before normalisation, and V in the new scale (same values)."""
-    values = jax.vmap(jax.vmap(value_at, (None, 0, 0)), (None, 0, 0))
-    v_old = value.scale * values(value.phi, trajs.idx, trajs.val)
+    values = jax.vmap(jax.vmap(v, (None, 0, 0)), (None, 0, 0))
+    v_old = value.scale * values(value.params, trajs.idx, trajs.val)
     adv = jax.vmap(gae, (0, 0, 0, None, None))(
         trajs.penalty, v_old, trajs.mask, config.gamma, config.ppo_lambda
     )
@@ -155,7 +208,7 @@ def prepare(
         "mask": trajs.mask,
     }
     flat = jax.tree.map(lambda x: x.reshape(-1, *x.shape[2:]), steps)
-    return flat, adv, Value(value.phi * value.scale / scale, scale)
+    return flat, adv, Value(v.rescale(value.params, value.scale / scale), scale)
 
 
 def minibatches(x: jax.Array, order: jax.Array, count: int) -> jax.Array:
@@ -182,21 +235,22 @@ class PPO:
     def build(self, task: Any, config: Any) -> Learning:
         """GAE, the weighted value regression and the clipped surrogate on ``task``'s policy
         (already the learner's: ``policy`` above)."""
-        policy, dim = task.policy, task.features.dim
+        policy = task.policy
+        v = value_function(policy, task.features.dim)
         adam = optax.chain(
             optax.clip_by_global_norm(config.ppo_max_grad_norm), optax.adam(config.adam_lr)
         )
         epochs, count = config.ppo_epochs, config.ppo_minibatches
 
         def init(theta: Params) -> tuple[PPOState, Value]:
-            value = Value(jnp.zeros((dim,), jnp.float32), jnp.ones((), jnp.float32))
-            return PPOState(adam.init((theta, value.phi)), trust_init()), value
+            value = Value(v.init(), jnp.ones((), jnp.float32))
+            return PPOState(adam.init((theta, value.params)), trust_init()), value
 
         def loss(params: tuple[Params, jax.Array], mb: dict[str, jax.Array]) -> jax.Array:
             """The minibatch's loss (module doc): surrogate, value regression, entropy."""
-            theta, phi = params
+            theta, value_params = params
             total = policy_loss(policy, theta, mb, config.ppo_clip)
-            total += config.ppo_vf_coef * value_loss(phi, mb)
+            total += config.ppo_vf_coef * value_loss(v, value_params, mb)
             if config.ppo_ent_coef > 0:
                 n = jnp.maximum(jnp.sum(mb["mask"]), 1.0)
                 h = jax.vmap(entropy, (None, None, 0, 0))(policy, theta, mb["idx"], mb["val"])
@@ -212,7 +266,7 @@ class PPO:
             keys: jax.Array,
         ) -> Step:
             """One iteration of PPO on a run's batch of episodes with weights w."""
-            steps, adv, value = prepare(policy, theta, value, trajs, w, config)
+            steps, adv, value = prepare(policy, theta, v, value, trajs, w, config)
             g_sqnorm = squared_norms(episode_gradients(policy, theta, trajs, adv))
             padded = -(-steps["mask"].shape[0] // count) * count
 
@@ -229,8 +283,8 @@ class PPO:
                 return jax.lax.scan(minibatch, carry, batches)[0], None
 
             shuffle = jax.random.split(jax.random.fold_in(keys[0], SHUFFLE), epochs)
-            (params, opt), _ = jax.lax.scan(epoch, ((theta, value.phi), state.opt), shuffle)
-            new_theta, phi = params
+            (params, opt), _ = jax.lax.scan(epoch, ((theta, value.params), state.opt), shuffle)
+            new_theta, value_params = params
             trust = state.trust
             if config.trust_ratio > 0:
                 d_theta = jax.tree.map(jnp.subtract, new_theta, theta)
@@ -239,7 +293,7 @@ class PPO:
             return Step(
                 policy.update(new_theta, trajs),
                 PPOState(opt, trust),
-                value._replace(phi=phi),
+                value._replace(params=value_params),
                 trajs.z,
                 w,
                 g_sqnorm,
