@@ -182,6 +182,7 @@ def test_pgpe_helicopter_rows(tmp_path):
     iteration of 100 episodes here), each its sampler and policy, then their table, OFFER's row
     paired with PG's of the same step."""
     names = ["start", "pgpe-pg-lr-0.0002", "pgpe-offer-lr-0.0002", "pgpe-offer-residual-lr-0.0002"]
+    names += ["ppo-pg-lr-3e-06", "ppo-offer-lr-3e-06"]  # PPO: 4 iterations of 50 episodes
     out = run_script(DOCS / "pgpe/helicopter.py", "2", "200", "--rows", *names)
     rows = [json.loads(line) for line in out.splitlines()]
     assert [r["row"] for r in rows] == names
@@ -190,13 +191,17 @@ def test_pgpe_helicopter_rows(tmp_path):
         ("pg", "pgpe", "linear"),
         ("offer", "pgpe", "linear"),
         ("offer", "pgpe", "residual"),
+        ("pg", "ppo", "linear"),
+        ("offer", "ppo", "linear"),
     ]
+    assert rows[-1]["curve_episode"][-1] == 200
     for r in rows:
         assert len(r["expected"]) == 2 and all(math.isfinite(x) for x in r["expected"])
     saved = tmp_path / "pgpe.jsonl"
     saved.write_text(out)
     printed = run_script(DOCS / "pgpe/helicopter.py", "--table", str(saved)).splitlines()
     assert len(printed) == 2 + len(names) and "%" in printed[4].split("|")[-2]
+    assert "%" in printed[-1].split("|")[-2]  # OFFER-PPO paired with PPO's pg row
 
 
 @pytest.mark.slow

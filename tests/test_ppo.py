@@ -302,16 +302,14 @@ def test_the_first_epoch_gradient_is_unbiased_for_the_gradient_under_p(algo, cha
 
 
 def test_the_switch_keeps_the_task_s_budget_and_takes_public_defaults():
-    """``--set learner=ppo``: 50 episodes per iteration, Adam at 3e-4, PureJaxRL's epochs,
-    minibatches, clip, lambda and coefficients; 10,000 episodes are 200 iterations."""
+    """``--set learner=ppo``: 50 episodes per iteration, Adam at 3e-4 (the helicopter's own
+    3e-6), PureJaxRL's epochs, minibatches, clip, lambda and coefficients; 10,000 episodes are
+    200 iterations."""
     task = offer.make("helicopter-gust")
     config = with_learner(task.defaults.replace(learner="ppo"), (), task.learner_defaults)
-    assert (config.batch_size, config.adam_lr, config.episodes, config.eval_every) == (
-        50,
-        3e-4,
-        200,
-        10,
-    )
+    assert (config.batch_size, config.episodes, config.eval_every) == (50, 200, 10)
+    assert config.adam_lr == 3e-6  # the helicopter's own (learner_defaults); PureJaxRL's 3e-4:
+    assert with_learner(task.defaults.replace(learner="ppo")).adam_lr == 3e-4
     assert (config.ppo_epochs, config.ppo_minibatches, config.ppo_clip) == (4, 32, 0.2)
     assert (config.ppo_lambda, config.ppo_vf_coef, config.ppo_ent_coef) == (0.95, 0.5, 0.0)
     assert config.ppo_max_grad_norm == 0.5

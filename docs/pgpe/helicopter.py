@@ -1,10 +1,11 @@
-"""PGPE on ``helicopter-gust`` under several samplers (docs/pgpe/README.md).
+"""PGPE and PPO on ``helicopter-gust`` under several samplers (docs/pgpe/, docs/ppo/).
 
-Each row trains RUNS runs (seed 0) for EPISODES episodes per run: EPISODES / (2 x pairs)
-iterations of ``pairs`` antithetic pairs, then evaluates every run's final mean policy with 100
-episodes per stratum (``studies.helicopter.final_strata``) and prints one JSON line per row with
-the fields of docs/helicopter/levers.py; ``--table`` prints the markdown table of saved rows
-(the row ``start`` is the baseline controller, evaluated the same way):
+Each row trains RUNS runs (seed 0) for EPISODES episodes per run: EPISODES / (the learner's
+episodes per iteration: 2 x pairs for PGPE, the batch for PPO) iterations, then evaluates every
+run's final policy (PGPE's mean, PPO's with its learned std) with 100 episodes per stratum
+(``studies.helicopter.final_strata``) and prints one JSON line per row with the fields of
+docs/helicopter/levers.py; ``--table`` prints the markdown table of saved rows (the row
+``start`` is the baseline controller, evaluated the same way):
 
     python docs/pgpe/helicopter.py [RUNS [EPISODES]] [--rows NAME ...] > docs/pgpe/helicopter.jsonl
     python docs/pgpe/helicopter.py --table docs/pgpe/helicopter.jsonl
@@ -20,6 +21,7 @@ import jax
 import numpy as np
 
 import offer
+from offer.core.learner import episodes_per_iteration, trained_task
 from offer.experiment.stats import mean_se
 from offer.studies.helicopter import final_strata
 from offer.tasks.mlp import with_residual
@@ -50,6 +52,15 @@ ROWS = {  # name: (algo, config changes)
     "pgpe-pg-residual-lr-0.0002": ("pg", {**PGPE, "adam_lr": 2e-4, "policy": "residual"}),
     "pgpe-offer-residual-lr-0.0002": ("offer", {**PGPE, "adam_lr": 2e-4, "policy": "residual"}),
 }
+PPO = {"learner": "ppo", "batch_size": 50}  # PureJaxRL's settings but the step (s.13)
+ROWS |= {
+    "ppo-pg-lr-3e-06": ("pg", {**PPO, "adam_lr": 3e-6}),
+    "ppo-offer-lr-3e-06": ("offer", {**PPO, "adam_lr": 3e-6}),
+    "ppo-pg-lr-0.0003": ("pg", {**PPO, "adam_lr": 3e-4}),
+    "ppo-offer-lr-0.0003": ("offer", {**PPO, "adam_lr": 3e-4}),
+    "ppo-pg-residual-lr-3e-06": ("pg", {**PPO, "adam_lr": 3e-6, "policy": "residual"}),
+    "ppo-offer-residual-lr-3e-06": ("offer", {**PPO, "adam_lr": 3e-6, "policy": "residual"}),
+}
 POLICIES = {"linear": lambda t: t, "residual": with_residual}
 START = 2792  # the baseline controller's expected cost (docs/helicopter/README.md)
 
@@ -60,13 +71,14 @@ def row(name: str, runs: int, episodes: int, episodes_per_stratum: int = 100) ->
     changes = dict(changes)
     policy = changes.pop("policy", "linear")
     task = POLICIES[policy](offer.make("helicopter-gust"))
-    iterations = episodes // (2 * changes["batch_size"])
-    config = task.defaults.replace(
-        algo=algo, episodes=iterations, eval_every=max(1, iterations // 10), **changes
-    )
+    config = task.defaults.replace(algo=algo, **changes)
+    per = episodes_per_iteration(config)
+    iterations = episodes // per
+    config = config.replace(episodes=iterations, eval_every=max(1, iterations // 10))
     start = time.perf_counter()
     curves = offer.train(task, config, runs=runs, seed=0)
-    final = final_strata(task, curves.final_state.theta, episodes=episodes_per_stratum)
+    trained = trained_task(task, config.learner)  # PPO's policy has its learned std
+    final = final_strata(trained, curves.final_state.theta, episodes=episodes_per_stratum)
     ess = curves.ess_fraction[:, 1:]
     return {
         "row": name,
@@ -82,7 +94,7 @@ def row(name: str, runs: int, episodes: int, episodes_per_stratum: int = 100) ->
         "crashed_gust": final.crashed[:, 1].tolist(),
         "above_2x_start": int(np.sum(final.combined > 2 * START)),
         "curve": np.asarray(curves.penalty).tolist(),
-        "curve_episode": (np.asarray(curves.episode) * 2 * changes["batch_size"]).tolist(),
+        "curve_episode": (np.asarray(curves.episode) * per).tolist(),
         "ess_final": ess[:, -1].tolist(),
         "ess_lowest": np.min(ess, axis=1).tolist(),
         "max_w": float(np.max(curves.max_w[:, 1:])),
@@ -106,14 +118,15 @@ def start_row(runs: int, episodes_per_stratum: int = 100) -> dict:
     }
 
 
-SAMPLERS = ("pgpe-offer-defensive-trust-", "pgpe-fixed-is-0.5-", "pgpe-offer-")
+SAMPLERS = ("offer-defensive-trust-", "fixed-is-0.5-", "offer-")
 
 
 def pg_partner(name: str) -> str:
-    """The row with the same levers and z ~ p (the sampler's own levers dropped)."""
+    """The row with the same learner and levers and z ~ p (the sampler's own levers dropped)."""
+    learner, _, rest = name.partition("-")
     for prefix in SAMPLERS:
-        if name.startswith(prefix):
-            return "pgpe-pg-" + name.removeprefix(prefix)
+        if rest.startswith(prefix):
+            return f"{learner}-pg-" + rest.removeprefix(prefix)
     return ""
 
 
@@ -123,7 +136,7 @@ def table(rows: list[dict]) -> str:
     by_name = {r["row"]: r for r in rows}
     lines = [
         "| row | expected cost | calm | gust | crashed in gusts | in calm | ESS/n last | "
-        "minus pgpe-pg, paired: expected, gust crashes |",
+        "minus the same learner's pg row, paired: expected, gust crashes |",
         "|---|---|---|---|---|---|---|---|",
     ]
 

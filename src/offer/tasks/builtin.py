@@ -110,6 +110,9 @@ GUST = Gust(speed=15.0, duration=4.0, earliest=5.0, latest=45.0)
 # PGPE on the helicopter: the best sigma of the levers (0.01, 0.003, 0.001 at Adam 0.0002) and
 # that step, which beat Adam 0.001 (docs/pgpe/README.md, helicopter-gust, 8 runs, seed 0)
 HOVER_PGPE = {"pgpe_sigma": 0.001, "adam_lr": 2e-4}
+# PPO on the helicopter: Adam at 3e-6, the best of 3e-4 (PureJaxRL's), 3e-5 and 3e-6 (4 runs,
+# 2,000 episodes, seed 1; docs/ppo/README.md): at 3e-4 every run ends far above the start
+HOVER_PPO = {"adam_lr": 3e-6}
 
 
 def _helicopter(gust: bool) -> Task:
@@ -131,7 +134,7 @@ def _helicopter(gust: bool) -> Task:
         features=features,
         policy=LinearGaussian(features.dim, 4, sigma=HOVER_SIGMA, initial=BASELINE_GAINS),
         defaults=Config(alpha=HOVER_ALPHA, eval_every=500),
-        learner_defaults={"pgpe": HOVER_PGPE},
+        learner_defaults={"pgpe": HOVER_PGPE, "ppo": HOVER_PPO},
         description=f"beyond the paper: XCell Tempest hovering for {HOVER_STEPS // 10} s in a"
         f" static wind ~ N(0, {5 * HOVER_WIND_STD:g} m/s) per axis{what}; linear Gaussian"
         " policy on the 12 observations and a bias, from the competition's baseline controller",
