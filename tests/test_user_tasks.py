@@ -3,6 +3,7 @@
 import inspect
 import re
 import textwrap
+import warnings
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -207,6 +208,15 @@ class Reward(Walk):
 def test_negative_penalties_are_warned_about():
     with pytest.warns(UserWarning, match="non-negative penalties"):
         offer.train(walk_task(Reward()), offer.Config(episodes=10, eval_every=10), runs=1)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("fields", [{"primary": "adam"}, {"learner": "ppo", "batch_size": 5}])
+def test_negative_penalties_are_fine_without_alg4_s_curvature(fields):
+    config = offer.Config(episodes=2, eval_every=2, **fields)
+    with warnings.catch_warnings():
+        warnings.filterwarnings("error", message=".*non-negative penalties")
+        offer.train(walk_task(Reward()), config, runs=1)
 
 
 class IntState(Walk):

@@ -352,7 +352,8 @@ def train(
     if resume is None:
         state, first = evaluate(states)
         points = [jax.device_get(first)]
-        if np.any(points[0].penalty < 0):
+        newton = config.primary == "newton" and config.learner != "ppo"  # PPO steps by Adam
+        if newton and np.any(points[0].penalty < 0):
             warnings.warn(
                 f"{task.name}: the initial policy's expected penalty is negative "
                 f"({float(points[0].penalty.min()):.4g}); Alg. 4's curvature estimate needs "

@@ -225,7 +225,7 @@ class PPO:
     spread = 1
     # 50 episodes per iteration (10,000 / 50 and eval_every 250 or 500 / 50 exact); Adam's step
     # PureJaxRL's 3e-4 (its epochs, minibatches, clip, lambda and coefficients are Config's)
-    defaults: dict[str, Any] = {"batch_size": 50, "adam_lr": 3e-4}  # noqa: RUF012
+    defaults: dict[str, Any] = {"batch_size": 50, "primary": "adam", "adam_lr": 3e-4}  # noqa: RUF012
     batched = True
 
     def policy(self, policy: Policy) -> Policy:
