@@ -1,8 +1,8 @@
 """offer's PPO against a public one (rejax's) on gymnax CartPole-v1, no rare event (issue 33).
 
 Both train 8 seeds with the same hyper-parameters (``SHARED``: a 64x64 tanh network for the
-policy and the value, no observation or reward normalisation, Adam 3e-4 after a 0.5 global-norm clip, 4
-epochs of 8 minibatches, clip 0.2, GAE(0.99, 0.95), value coefficient 0.5, no entropy bonus)
+policy and the value, no observation or reward normalisation, Adam 3e-4 after a 0.5 global-norm
+clip, 4 epochs of 8 minibatches, clip 0.2, GAE(0.99, 0.95), value coefficient 0.5, no entropy bonus)
 for about as many environment steps; each prints one JSON line: the final policies' returns
 (mean over evaluation episodes, per seed) and the steps trained. ``--table`` prints the markdown
 table of saved lines (docs/ppo/README.md). What differs by design: rejax rolls out 16
@@ -130,7 +130,8 @@ def table(rows: list[dict]) -> str:
         both = np.sqrt(se**2 + first.var(ddof=1) / len(first))
         versus = "" if r is rows[0] else f"{diff:+.1f} ± {both:.1f} ({abs(diff) / both:.1f} s.e.)"
         steps = int(np.median(r["env_steps"]))
-        lines.append(f"| {r['ppo']} | {len(x)} | {x.mean():.1f} ± {se:.1f} | {steps:,} | {versus} |")
+        mean = f"{x.mean():.1f} ± {se:.1f}"
+        lines.append(f"| {r['ppo']} | {len(x)} | {mean} | {steps:,} | {versus} |")
     return "\n".join(lines)
 
 
