@@ -195,6 +195,9 @@ def test_pgpe_helicopter_rows(tmp_path):
         ("offer", "ppo", "linear"),
     ]
     assert rows[-1]["curve_episode"][-1] == 200
+    assert ["std_final" in r for r in rows] == [False] * 4 + [True] * 2
+    for r in rows[-2:]:  # the learned std starts at the task's sigma, 0.02; 4 steps of 3e-6
+        assert all(abs(s - 0.02) < 1e-3 for s in r["std_final"])
     for r in rows:
         assert len(r["expected"]) == 2 and all(math.isfinite(x) for x in r["expected"])
     saved = tmp_path / "pgpe.jsonl"

@@ -58,6 +58,8 @@ ROWS |= {
     "ppo-offer-lr-3e-06": ("offer", {**PPO, "adam_lr": 3e-6}),
     "ppo-pg-lr-0.0003": ("pg", {**PPO, "adam_lr": 3e-4}),
     "ppo-offer-lr-0.0003": ("offer", {**PPO, "adam_lr": 3e-4}),
+    "ppo-pg-lr-3e-05": ("pg", {**PPO, "adam_lr": 3e-5}),
+    "ppo-offer-lr-3e-05": ("offer", {**PPO, "adam_lr": 3e-5}),
     "ppo-pg-residual-lr-3e-06": ("pg", {**PPO, "adam_lr": 3e-6, "policy": "residual"}),
     "ppo-offer-residual-lr-3e-06": ("offer", {**PPO, "adam_lr": 3e-6, "policy": "residual"}),
 }
@@ -80,6 +82,10 @@ def row(name: str, runs: int, episodes: int, episodes_per_stratum: int = 100) ->
     trained = trained_task(task, config.learner)  # PPO's policy has its learned std
     final = final_strata(trained, curves.final_state.theta, episodes=episodes_per_stratum)
     ess = curves.ess_fraction[:, 1:]
+    learned_std = {}
+    if config.learner == "ppo":  # the learned std's mean over the controls, per run
+        std = np.exp(np.asarray(curves.final_state.theta["log_std"]))
+        learned_std = {"std_final": std.reshape(runs, -1).mean(axis=1).tolist()}
     return {
         "row": name,
         "algo": algo,
@@ -98,6 +104,7 @@ def row(name: str, runs: int, episodes: int, episodes_per_stratum: int = 100) ->
         "ess_final": ess[:, -1].tolist(),
         "ess_lowest": np.min(ess, axis=1).tolist(),
         "max_w": float(np.max(curves.max_w[:, 1:])),
+        **learned_std,
         "seconds": round(time.perf_counter() - start),
     }
 

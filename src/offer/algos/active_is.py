@@ -44,7 +44,7 @@ import jax.numpy as jnp
 import optax
 
 from offer.core.algorithm import register
-from offer.core.defensive import sample_defensive, weights_defensive
+from offer.core.defensive import log_f_defensive, sample_defensive, weights_defensive
 
 
 class ActiveIS:
@@ -64,6 +64,10 @@ class ActiveIS:
     def sample(self, envvars: Any, config: Any, key: jax.Array, psi: jax.Array) -> jax.Array:
         """z ~ f_lam: from p with probability lam, else from f_psi."""
         return sample_defensive(envvars, key, psi, config.defensive)
+
+    def log_q(self, envvars: Any, config: Any, psi: jax.Array, z: jax.Array) -> jax.Array:
+        """log f_lam(z), the mixture ``sample`` draws from (f_psi at lam = 0)."""
+        return log_f_defensive(envvars, psi, z, config.defensive)
 
     def weights(self, envvars: Any, config: Any, psi: jax.Array, trajs: Any) -> jax.Array:
         """w = p(z) / f_lam(z) <= 1/lam."""

@@ -87,6 +87,10 @@ class EPOpt:
         """z ~ p, drawn as ``pg`` draws it (the same keys give the same z)."""
         return envvars.sample_f(key, psi)
 
+    def log_q(self, envvars: Any, config: Any, psi: jax.Array, z: jax.Array) -> jax.Array:
+        """log f_psi(z), the distribution ``sample`` draws from."""
+        return envvars.log_f(psi, z)
+
     def weights(self, envvars: Any, config: Any, psi: jax.Array, trajs: Any) -> jax.Array:
         """N/k for the k = floor(eps N) episodes of highest penalty, 0 for the others."""
         n = trajs.z.shape[0]

@@ -17,7 +17,7 @@ import optax
 
 from offer.algos.fixed import fixed_proposal
 from offer.core.algorithm import register
-from offer.core.defensive import sample_defensive, weights_defensive
+from offer.core.defensive import log_f_defensive, sample_defensive, weights_defensive
 
 
 class FixedIS:
@@ -37,6 +37,10 @@ class FixedIS:
     def sample(self, envvars: Any, config: Any, key: jax.Array, psi: jax.Array) -> jax.Array:
         """z ~ q (from p instead with probability lam: defensive)."""
         return sample_defensive(envvars, key, psi, config.defensive)
+
+    def log_q(self, envvars: Any, config: Any, psi: jax.Array, z: jax.Array) -> jax.Array:
+        """log f_lam(z), the mixture ``sample`` draws from (f_psi at lam = 0)."""
+        return log_f_defensive(envvars, psi, z, config.defensive)
 
     def weights(self, envvars: Any, config: Any, psi: jax.Array, trajs: Any) -> jax.Array:
         """Alg. 4 lines 7-8: w = p(z) / q(z) (or / q_lam(z))."""

@@ -13,7 +13,12 @@ import jax
 import optax
 
 from offer.core.algorithm import register
-from offer.core.defensive import grad_log_f_defensive, sample_defensive, weights_defensive
+from offer.core.defensive import (
+    grad_log_f_defensive,
+    log_f_defensive,
+    sample_defensive,
+    weights_defensive,
+)
 from offer.core.secondary import secondary_optimisation, trace_cov_grad
 
 
@@ -34,6 +39,10 @@ class Offer:
     def sample(self, envvars: Any, config: Any, key: jax.Array, psi: jax.Array) -> jax.Array:
         """Alg. 3 line 1: z ~ f_psi (from p instead with probability lam: defensive)."""
         return sample_defensive(envvars, key, psi, config.defensive)
+
+    def log_q(self, envvars: Any, config: Any, psi: jax.Array, z: jax.Array) -> jax.Array:
+        """log f_lam(z), the mixture ``sample`` draws from (f_psi at lam = 0)."""
+        return log_f_defensive(envvars, psi, z, config.defensive)
 
     def weights(self, envvars: Any, config: Any, psi: jax.Array, trajs: Any) -> jax.Array:
         """Alg. 4 lines 7-8: w = p(z) / f_psi(z) (or / f_lam(z))."""

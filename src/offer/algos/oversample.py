@@ -39,6 +39,10 @@ class Oversample:
         """z ~ q."""
         return envvars.sample_f(key, psi)
 
+    def log_q(self, envvars: Any, config: Any, psi: jax.Array, z: jax.Array) -> jax.Array:
+        """log f_psi(z), the distribution ``sample`` draws from."""
+        return envvars.log_f(psi, z)
+
     def weights(self, envvars: Any, config: Any, psi: jax.Array, trajs: Any) -> jax.Array:
         """w = 1: the episodes count as if they came from p."""
         return jnp.ones(trajs.z.shape[0], jnp.float32)

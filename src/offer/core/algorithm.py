@@ -35,6 +35,10 @@ class Algorithm(Protocol):
         """One episode's environment variables z from the algorithm's proposal (Alg. 3 line 1)."""
         ...
 
+    def log_q(self, envvars: Any, config: Any, psi: jax.Array, z: jax.Array) -> jax.Array:
+        """log of the probability that ``sample`` draws z (systematic allocation's strata)."""
+        ...
+
     def weights(self, envvars: Any, config: Any, psi: jax.Array, trajs: Any) -> jax.Array:
         """The weight of each of a batch of episodes in Alg. 4 (``trajs`` a ``Trajectory``
         with a leading axis m: its z, and its penalties for a method that selects by them)."""

@@ -14,6 +14,7 @@ from offer.errors import InputError
 ALPHA_SCHEDULES = ("constant", "robbins-monro")
 CRITICS = ("reinforce", "ac")
 PRIMARIES = ("newton", "adam")
+ALLOCATIONS = ("iid", "systematic")  # core/allocation.py
 CURVATURES = ("auto", "hessian", "fisher")
 ROBUST = {"defensive": 0.1, "trust_ratio": 3.0}  # Config.robust's levers (docs/design.md s.11)
 PRESETS = ("faithful", "robust")  # ``offer run --preset``: the paper's algorithm, or ROBUST on
@@ -47,12 +48,13 @@ class Config:
     """
 
     algo: str = "offer"
-    learner: str = "paper"  # the paper's Algs. 1, 2, 4, or "pgpe" (parameter-space pairs)
+    learner: str = "paper"  # the paper's Algs. 1, 2, 4, "pgpe" (parameter-space pairs), "ppo"
     critic: str = "reinforce"
     primary: str = "newton"  # Alg. 4's diagonal Newton step, or "adam" (optax, adam_lr)
     curvature: str = "auto"  # Newton's H: "hessian" (exact, linear), "fisher" (any); auto picks
     episodes: int = 10_000
     batch_size: int = 1
+    allocation: str = "iid"  # a batch's z: "iid" draws, or "systematic" over discrete strata
     gamma: float = 1.0
     alpha: float = 0.05
     alpha_schedule: str = "constant"
@@ -117,6 +119,10 @@ class Config:
                 raise ConfigError(
                     f"unknown {name} {getattr(self, name)!r}; choose from {', '.join(choices)}"
                 )
+        if self.allocation not in ALLOCATIONS:
+            raise ConfigError(
+                f"unknown allocation {self.allocation!r}; choose from {', '.join(ALLOCATIONS)}"
+            )
         if self.alpha_schedule not in ALPHA_SCHEDULES:
             raise ConfigError(
                 f"unknown alpha_schedule {self.alpha_schedule!r}; "

@@ -25,6 +25,7 @@ import numpy as np
 import optax
 
 from offer.core.algorithm import get_algorithm
+from offer.core.allocation import discrete_only, draw_z
 from offer.core.config import Config, ConfigError
 from offer.core.devices import parallel_over_runs
 from offer.core.diagnostics import (
@@ -111,6 +112,11 @@ def make_train(task: Task, config: Config, chunk_length: int | None = None) -> T
     task = trained_task(task, config.learner)  # the learner's policy (PPO's learned log std)
     envvars, policy = task.envvars, task.policy
     algorithm = get_algorithm(config.algo)
+    if config.allocation == "systematic" and (why := discrete_only(envvars)):
+        raise ConfigError(
+            f"allocation='systematic' allocates a batch over discrete strata, and {task.name!r} "
+            f"has none to allocate over: {why}; use allocation='iid'"
+        )
     optimizer = optax.adam(config.proposal_lr, b1=config.proposal_b1, b2=config.proposal_b2)
     learner = get_learner(config.learner)
     learning, spread = learner.build(task, config), learner.spread
@@ -161,10 +167,7 @@ def make_train(task: Task, config: Config, chunk_length: int | None = None) -> T
         runs, m = states.key.shape[0], config.batch_size
         keys = jax.vmap(lambda k: jax.random.split(k, 3))(states.key)
 
-        def sample(key: jax.Array, psi: jax.Array) -> jax.Array:
-            return algorithm.sample(envvars, config, key, psi)
-
-        z = jax.vmap(lambda k, psi: jax.vmap(sample, (0, None))(jax.random.split(k, m), psi))(
+        z = jax.vmap(lambda k, psi: draw_z(algorithm, envvars, config, k, psi, m))(
             keys[:, 1], states.psi
         )
         tau_keys = jax.vmap(lambda k: jax.random.split(k, m))(keys[:, 2]).reshape(runs * m, -1)
