@@ -208,6 +208,37 @@ def test_pgpe_helicopter_rows(tmp_path):
 
 
 @pytest.mark.slow
+def test_ppo_allocation_rows(tmp_path):
+    """``python docs/ppo/allocation.py 2 100``: every row its sampler, allocation and floor (pg's
+    proposal is p, a floored proposal stays inside [q_min, 1 - q_min]), then the table with each
+    systematic row paired with its iid row and each floor row with its floorless row."""
+    out = run_script(DOCS / "ppo/allocation.py", "2", "100")
+    rows = [json.loads(line) for line in out.splitlines()]
+    assert [(r["algo"], r["allocation"], r["q_min"]) for r in rows] == [
+        ("pg", "iid", 0.001),
+        ("pg", "systematic", 0.001),
+        ("offer", "iid", 0.001),
+        ("offer", "systematic", 0.001),
+        ("offer", "iid", 0.1),
+        ("offer", "systematic", 0.1),
+    ]
+    for r in rows[:2]:
+        assert r["q_gust_range"] == pytest.approx([0.01, 0.01], rel=1e-5)
+    for r in rows[4:]:
+        low, high = r["q_gust_range"]
+        assert 0.1 - 1e-6 <= low and high <= 0.9 + 1e-6
+    for r in rows:
+        assert len(r["expected"]) == 2 and all(math.isfinite(x) for x in r["expected"])
+    saved = tmp_path / "allocation.jsonl"
+    saved.write_text(out)
+    printed = run_script(DOCS / "ppo/allocation.py", "--table", str(saved)).splitlines()
+    cells = [line.split("|")[-3:-1] for line in printed[2:]]
+    assert len(cells) == len(rows)
+    paired = [[")" in c for c in pair] for pair in cells]  # "(k s.e.)" or "(identical runs)"
+    assert paired == [[False, False], [True, False]] * 2 + [[False, True], [True, True]]
+
+
+@pytest.mark.slow
 def test_robust_table(tmp_path):
     """``python docs/robust/table.py 2 robot-arm``: faithful and robust rows of OFFER and PG (and
     squashing alone), the arm's lost runs counted, and the table printed from them."""

@@ -62,7 +62,10 @@ def paired(r: dict, other: dict | None) -> str:
     """Row ``r`` minus ``other`` on expected penalty, paired by run (mean ± s.e., in s.e.)."""
     if other is None:
         return ""
-    m, s = mean_se(np.asarray(r["expected"]) - np.asarray(other["expected"]))
+    d = np.asarray(r["expected"]) - np.asarray(other["expected"])
+    if not d.any():
+        return "0 (identical runs)"
+    m, s = mean_se(d)
     return f"{m:+,.1f} ± {s:,.1f} ({abs(m) / s:.1f} s.e.)"
 
 
