@@ -219,14 +219,14 @@ def test_ppo_allocation_rows(tmp_path):
         ("pg", "systematic", 0.001),
         ("offer", "iid", 0.001),
         ("offer", "systematic", 0.001),
-        ("offer", "iid", 0.1),
-        ("offer", "systematic", 0.1),
+        ("offer", "iid", 0.25),
+        ("offer", "systematic", 0.25),
     ]
     for r in rows[:2]:
         assert r["q_gust_range"] == pytest.approx([0.01, 0.01], rel=1e-5)
     for r in rows[4:]:
         low, high = r["q_gust_range"]
-        assert 0.1 - 1e-6 <= low and high <= 0.9 + 1e-6
+        assert 0.25 - 1e-6 <= low and high <= 0.75 + 1e-6
     for r in rows:
         assert len(r["expected"]) == 2 and all(math.isfinite(x) for x in r["expected"])
     saved = tmp_path / "allocation.jsonl"

@@ -1,7 +1,7 @@
 """Systematic against i.i.d. allocation of each PPO batch's z on cartpole-gust (docs/ppo/).
 
 Four rows: OFFER-PPO and PPO with z ~ p (``pg``), each with ``allocation`` iid and systematic
-(docs/design.md s.14), and two OFFER rows with a floor of 0.1 on each stratum's share of the
+(docs/design.md s.14), and two OFFER rows with a floor of 0.25 on each stratum's share of the
 proposal (``q_min``; ``--floor`` runs these alone); RUNS runs (seed 0) of EPISODES episodes
 (the task's budget, 10,000: 200 batches of 50, by default); every final policy evaluated with
 100 episodes per stratum under common random numbers (``studies.helicopter.final_strata``).
@@ -30,7 +30,7 @@ TASK = "examples/cartpole_gust.py:make_task"
 ROWS = [
     (algo, allocation, None) for algo in ("pg", "offer") for allocation in ("iid", "systematic")
 ]
-ROWS += [("offer", allocation, 0.1) for allocation in ("iid", "systematic")]  # a floor on q
+ROWS += [("offer", allocation, 0.25) for allocation in ("iid", "systematic")]  # a floor on q
 
 
 def row(algo: str, allocation: str, q_min: float | None, runs: int, episodes: int = 10_000) -> dict:
