@@ -412,3 +412,37 @@ def test_renewing_the_value_s_scale_keeps_its_values(kind):
     )
     assert value_function(offer.with_mlp(reach_task(), hidden=(8, 8)).policy, 2).hidden == (8, 8)
     assert value_function(with_learned_std(LinearGaussian(DIM, 2, 0.3)), DIM).hidden == ()
+
+
+@pytest.mark.slow
+def test_a_gymnasium_task_trains_with_ppo():
+    """A host task (Gymnasium's CartPole through the adapter, a gust flag in its physics): every
+    episode of every batch stepped on the host, the softmax's weights moved by the epochs."""
+    from offer.studies.bench import _host_task
+
+    task = _host_task("CartPole-v1")
+    config = PPO.replace(algo="offer", batch_size=3, episodes=4, eval_every=2)
+    curves = offer.train(task, config, runs=2, seed=0)
+    assert np.all(np.isfinite(curves.penalty)) and np.all(curves.env_steps[:, -1] >= 4 * 3)
+    theta = np.asarray(curves.final_state.theta)
+    assert np.all(np.abs(theta).sum(axis=(1, 2)) > 0)  # moved from 0
+
+
+def test_a_saved_ppo_policy_flies_the_exported_environment(tmp_path):
+    """``load_policy`` on a PPO run and ``to_gymnasium`` on its task: the policy, with its
+    learned std, acts in the Gymnasium env until the episode ends, every action finite."""
+    from offer.experiment.run import train_and_save
+
+    config = PPO.replace(algo="offer", batch_size=4, episodes=2, eval_every=2)
+    train_and_save(reach_task(), [config], 2, 0, tmp_path, spec="testkit.reach:reach_task")
+    saved = offer.load_policy(tmp_path, "offer", 0)
+    env = offer.to_gymnasium(saved.task)
+    obs, info = env.reset(seed=0)
+    key, done, steps = jax.random.PRNGKey(0), False, 0
+    while not done:
+        key, sub = jax.random.split(key)
+        action = np.asarray(saved.act(obs, sub))
+        assert np.all(np.isfinite(action))
+        obs, reward, terminated, truncated, info = env.step(action)
+        done, steps = terminated or truncated, steps + 1
+    assert steps >= 1 and np.isfinite(reward)

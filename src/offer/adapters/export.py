@@ -72,6 +72,7 @@ from offer.core.config import ConfigError
 from offer.core.task import Environment, Task, first_line, is_host, reset_env
 from offer.envvars import Product
 from offer.policies import MLP, LinearGaussian, LinearSoftmax, Residual, Squashed
+from offer.policies.learned_std import LearnedStd
 from offer.tasks.loading import make as make_task
 
 GYMNASIUM_IDS: dict[str, str] = {
@@ -94,6 +95,8 @@ def _asked(env: Any) -> Environment:
 def _action_space(task: Task) -> spaces.Space:
     """Discrete for a softmax policy; a Box (bounded where the env says so) for a Gaussian."""
     policy, env = task.policy, task.env
+    if isinstance(policy, LearnedStd):  # PPO's: the inner policy's actions, its std learned
+        policy = policy.inner
     if isinstance(policy, LinearSoftmax | MLP) and policy.discrete:
         return spaces.Discrete(int(policy.n_actions))
     if isinstance(policy, Squashed):
