@@ -229,13 +229,17 @@ def test_ppo_allocation_rows(tmp_path):
         assert 0.25 - 1e-6 <= low and high <= 0.75 + 1e-6
     for r in rows:
         assert len(r["expected"]) == 2 and all(math.isfinite(x) for x in r["expected"])
+    start = json.loads(run_script(DOCS / "ppo/allocation.py", "2", "--start"))
+    assert start["algo"] == "start" and len(start["calm"]) == 2
     saved = tmp_path / "allocation.jsonl"
-    saved.write_text(out)
+    saved.write_text(out + json.dumps(start) + "\n")
     printed = run_script(DOCS / "ppo/allocation.py", "--table", str(saved)).splitlines()
     cells = [line.split("|")[-3:-1] for line in printed[2:]]
-    assert len(cells) == len(rows)
+    assert len(cells) == len(rows) + 1
     paired = [[")" in c for c in pair] for pair in cells]  # "(k s.e.)" or "(identical runs)"
-    assert paired == [[False, False], [True, False]] * 2 + [[False, True], [True, True]]
+    assert paired == [[False, False], [True, False]] * 2 + [[False, True], [True, True]] + [
+        [False, False]
+    ]
 
 
 @pytest.mark.slow

@@ -10,6 +10,7 @@ with the iid row of its sampler and floor, each floor row with its row at the de
 
     python docs/ppo/allocation.py 48 > docs/ppo/allocation.jsonl
     python docs/ppo/allocation.py 48 --floor >> docs/ppo/allocation.jsonl  # if run apart
+    python docs/ppo/allocation.py 48 --start >> docs/ppo/allocation.jsonl  # the start
     python docs/ppo/allocation.py --table docs/ppo/allocation.jsonl
 """
 
@@ -17,6 +18,7 @@ import json
 import sys
 import time
 
+import jax
 import numpy as np
 
 import offer
@@ -58,6 +60,21 @@ def row(algo: str, allocation: str, q_min: float | None, runs: int, episodes: in
     }
 
 
+def start_row(runs: int) -> dict:
+    """The starting policy (the task's initial theta), evaluated as the rows are."""
+    task = load_task(TASK)
+    theta = jax.vmap(task.policy.init)(jax.random.split(jax.random.PRNGKey(0), runs))
+    final = final_strata(task, theta, episodes=100)
+    return {
+        "algo": "start",
+        "allocation": "",
+        "runs": runs,
+        "expected": final.combined.tolist(),
+        "calm": final.cost[:, 0].tolist(),
+        "gust": final.cost[:, 1].tolist(),
+    }
+
+
 def paired(r: dict, other: dict | None) -> str:
     """Row ``r`` minus ``other`` on expected penalty, paired by run (mean ± s.e., in s.e.)."""
     if other is None:
@@ -83,27 +100,34 @@ def table(rows: list[dict]) -> str:
         q_min = r.get("q_min", default)
         cells = [mean_se(np.asarray(r[k])) for k in ("expected", "calm", "gust")]
         shown = [f"{m:,.1f} ± {s:,.1f}" for m, s in cells]
-        vs_iid = paired(r, key.get((r["algo"], "iid", q_min))) if r["allocation"] != "iid" else ""
+        vs_iid = (
+            paired(r, key.get((r["algo"], "iid", q_min))) if r["allocation"] == "systematic" else ""
+        )
         floorless = key.get((r["algo"], r["allocation"], default))
         vs_floor = paired(r, floorless) if q_min != default else ""
+        q_last = f"{np.mean(r['q_gust_final']):.2f}" if "q_gust_final" in r else ""
         low, high = r.get("q_gust_range", ["", ""])
         span = f"{low:.3f}-{high:.3f}" if low != "" else ""
+        floor = f"{q_min:g}" if r["allocation"] else ""  # blank for the start
         lines.append(
-            f"| {r['algo']} | {r['allocation']} | {q_min:g} | {' | '.join(shown)} | "
-            f"{np.mean(r['q_gust_final']):.2f} | {span} | {vs_iid} | {vs_floor} |"
+            f"| {r['algo']} | {r['allocation']} | {floor} | {' | '.join(shown)} | "
+            f"{q_last} | {span} | {vs_iid} | {vs_floor} |"
         )
     return "\n".join(lines)
 
 
 def main() -> None:
-    """``RUNS [EPISODES] [--floor]`` (one JSON line per row; ``--floor``: the floor's rows
-    alone) or ``--table FILE``."""
+    """``RUNS [EPISODES] [--floor | --start]`` (one JSON line per row; ``--floor``: the floor's
+    rows alone; ``--start``: the starting policy alone) or ``--table FILE``."""
     if sys.argv[1] == "--table":
         with open(sys.argv[2]) as f:
             print(table([json.loads(line) for line in f if line.strip()]))
         return
-    floor = "--floor" in sys.argv
-    budget = [int(a) for a in sys.argv[1:] if a != "--floor"]
+    floor, start = "--floor" in sys.argv, "--start" in sys.argv
+    budget = [int(a) for a in sys.argv[1:] if not a.startswith("--")]
+    if start:
+        print(json.dumps(start_row(budget[0])), flush=True)
+        return
     for algo, allocation, q_min in ROWS:
         if floor and q_min is None:
             continue
