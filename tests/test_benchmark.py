@@ -55,6 +55,21 @@ def test_the_benchmark_spec_parses_with_equal_episode_budgets(monkeypatch):
             assert {c.batch_size for c in configs} == {50}
 
 
+def test_the_ppo_tasks_spec_pairs_each_task_s_learners_at_equal_episodes(monkeypatch):
+    """benchmarks/ppo-tasks.toml (docs/ppo/README.md): offer and pg under the paper's learner
+    and PPO, every task at its 10,000 episodes (PPO: 200 iterations of 50), a threshold each."""
+    monkeypatch.chdir(ROOT)
+    spec = load_spec(ROOT / "benchmarks" / "ppo-tasks.toml")
+    assert spec.algos == ("offer", "pg") and set(spec.thresholds) == set(spec.tasks)
+    assert len(spec.cells()) == 2 * len(spec.tasks) == 8
+    for cell in spec.cells():
+        configs = cell_configs(spec, cell)
+        learner = cell.params.get("learner", "paper")
+        assert {c.learner for c in configs} == {learner}, cell.name
+        assert {c.episodes * episodes_per_iteration(c) for c in configs} == {10_000}, cell.name
+        assert {episodes_per_iteration(c) for c in configs} == {50 if learner == "ppo" else 1}
+
+
 def test_the_ranking_rule_on_paired_runs_in_closed_form():
     keys = [(0, r) for r in range(4)]
     best = np.array([10.0, 20.0, 30.0, 40.0])
