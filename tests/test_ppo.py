@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 
 import offer
+from offer import features
 from offer.core.learner import trained_task, with_learner
 from offer.core.rollout import Trajectory, rollout_batch
 from offer.core.train import make_train, run_keys
@@ -446,3 +447,55 @@ def test_a_saved_ppo_policy_flies_the_exported_environment(tmp_path):
         obs, reward, terminated, truncated, info = env.step(action)
         done, steps = terminated or truncated, steps + 1
     assert steps >= 1 and np.isfinite(reward)
+
+
+@pytest.mark.parametrize("hidden", [(), (8,)])
+def test_fixed_feature_indices_give_the_gathered_losses_and_gradients(hidden):
+    """Dense features (every state's indices 0..dim-1): the losses and their gradients with the
+    feature map's ``fixed_indices`` as a constant equal those that gather at the steps' own."""
+    rng = np.random.default_rng(7)
+    policy = with_learned_std(LinearGaussian(DIM, 2, 0.3))
+    theta = jax.tree.map(
+        lambda x: x + jnp.asarray(rng.normal(size=x.shape), x.dtype) * 0.3,
+        policy.init(jax.random.PRNGKey(0)),
+    )
+    trajs = random_batch(policy, rng, False)
+    trajs = trajs._replace(
+        idx=jnp.broadcast_to(jnp.arange(DIM, dtype=jnp.int32), (N, T, DIM)),
+        val=jnp.asarray(rng.normal(size=(N, T, DIM)), jnp.float32),
+    )
+    w = jnp.asarray(rng.uniform(0.1, 3.0, N), jnp.float32)
+    adv = jnp.asarray(rng.normal(size=(N, T)), jnp.float32) * trajs.mask
+    mb = flat_steps(policy, theta, trajs, w, adv)
+    mb["target"] = jnp.asarray(rng.normal(size=N * T), jnp.float32)
+    v = ValueFn(DIM, hidden)
+    phi = v.init() if hidden else jnp.asarray(rng.normal(size=DIM), jnp.float32)
+    fixed = features.Linear((0.0,) * (DIM - 1), (1.0,) * (DIM - 1)).fixed_indices
+
+    def losses(indices):
+        def total(th, q):
+            return policy_loss(policy, th, mb, 0.2, indices) + value_loss(v, q, mb, indices)
+
+        return total(theta, phi), jax.grad(total, argnums=(0, 1))(theta, phi)
+
+    gathered, constant = losses(None), losses(fixed)
+    for g, c in zip(jax.tree.leaves(gathered), jax.tree.leaves(constant), strict=True):
+        np.testing.assert_allclose(c, g, rtol=1e-5, atol=1e-6)
+
+
+def test_only_state_independent_feature_indices_are_fixed():
+    """``fixed_indices`` is what every state's features return (Linear with one copy, Raw) and
+    None where the indices move with the state (copies, tile coding)."""
+    obs = np.random.default_rng(8).normal(size=(5, 4)).astype(np.float32)
+    obs[:, 3] = [0, 1, 1, 0, 1]  # the copy selector
+    dense = [features.Linear((0.0,) * 3, (2.0,) * 3), features.Raw(4)]
+    for feats in dense:
+        for o in obs:
+            np.testing.assert_array_equal(feats(jnp.asarray(o))[0], feats.fixed_indices)
+    moving = [
+        features.Linear((0.0,) * 3, (2.0,) * 3, copies=2),
+        features.TileCoding((-1.0,) * 3, (1.0,) * 3),
+    ]
+    for feats in moving:
+        assert getattr(feats, "fixed_indices", None) is None
+        assert len({tuple(np.asarray(feats(jnp.asarray(o))[0])) for o in obs}) > 1

@@ -1,7 +1,10 @@
 """Tile coding over a box of continuous inputs, as sparse binary features (the paper's theta).
 
 Features are returned sparsely as ``(idx, val)``: the indices of the active features and their
-values, one per tiling. Indices within one call are distinct, which the policies rely on.
+values, one per tiling. Indices within one call are distinct, which the policies rely on. A
+feature map whose indices are the same for every state says so with ``fixed_indices`` (the
+dense ones below); a learner may then use them as a constant (PPO: XLA slices instead of
+gathering, docs/performance.md). A map without the attribute is taken to vary.
 """
 
 from __future__ import annotations
@@ -153,6 +156,11 @@ class Linear:
         """(inputs + 1) per copy."""
         return self.copies * (len(self.center) + 1)
 
+    @property
+    def fixed_indices(self) -> np.ndarray | None:
+        """0..n for one copy (every state's indices); None with copies (they move with it)."""
+        return np.arange(self.dim, dtype=np.int32) if self.copies == 1 else None
+
     def __call__(self, obs: jax.Array) -> tuple[jax.Array, jax.Array]:
         """Indices 0..n (shifted to the active copy) and the values (normalised obs, 1)."""
         n = len(self.center)
@@ -173,6 +181,11 @@ class Raw:
     def dim(self) -> int:
         """n inputs."""
         return self.n
+
+    @property
+    def fixed_indices(self) -> np.ndarray:
+        """0..n-1, every state's indices."""
+        return np.arange(self.n, dtype=np.int32)
 
     def __call__(self, obs: jax.Array) -> tuple[jax.Array, jax.Array]:
         """Indices 0..n-1 and the observation's first n entries as float32."""

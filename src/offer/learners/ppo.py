@@ -32,11 +32,13 @@ from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 import optax
 
 from offer.core.learner import Learning, Step, register, squared_norms
 from offer.core.primary import TrustState, bound_step, trust_init
 from offer.core.rollout import Trajectory
+from offer.core.shuffle import permutation
 from offer.policies import MLP, Params, Policy, Residual
 from offer.policies.learned_std import LearnedStd, with_learned_std
 from offer.policies.mlp import Network
@@ -162,17 +164,36 @@ def episode_gradients(policy: Policy, theta: Params, trajs: Trajectory, adv: jax
     return jax.vmap(policy.score, (None, 0, 0))(theta, trajs, adv * trajs.mask)
 
 
-def policy_loss(policy: Policy, theta: Params, mb: dict[str, jax.Array], clip: float) -> jax.Array:
+def step_indices(
+    mb: dict[str, jax.Array], indices: np.ndarray | None
+) -> tuple[jax.Array, int | None]:
+    """A minibatch's feature indices and their vmap axis: the feature map's ``fixed_indices``
+    where it has them, unbatched, so that XLA slices theta instead of gathering (and scattering
+    its gradient), else the steps' own."""
+    return (mb["idx"], 0) if indices is None else (jnp.asarray(indices), None)
+
+
+def policy_loss(
+    policy: Policy,
+    theta: Params,
+    mb: dict[str, jax.Array],
+    clip: float,
+    indices: np.ndarray | None = None,
+) -> jax.Array:
     """-(1/T) sum w min(rho A, clip(rho) A) over a minibatch's steps (T: those with mask 1)."""
     n = jnp.maximum(jnp.sum(mb["mask"]), 1.0)
-    logp = jax.vmap(policy.log_prob, (None, 0, 0, 0))(theta, mb["idx"], mb["val"], mb["action"])
+    idx, axis = step_indices(mb, indices)
+    logp = jax.vmap(policy.log_prob, (None, axis, 0, 0))(theta, idx, mb["val"], mb["action"])
     return -jnp.sum(mb["weight"] * clipped_surrogate(logp, mb["logp"], mb["adv"], clip)) / n
 
 
-def value_loss(v: ValueFn, params: Params, mb: dict[str, jax.Array]) -> jax.Array:
+def value_loss(
+    v: ValueFn, params: Params, mb: dict[str, jax.Array], indices: np.ndarray | None = None
+) -> jax.Array:
     """(1/T) sum w (v(s) - R / scale)^2 / 2 over a minibatch's steps: weighted regression."""
     n = jnp.maximum(jnp.sum(mb["mask"]), 1.0)
-    values = jax.vmap(v, (None, 0, 0))(params, mb["idx"], mb["val"])
+    idx, axis = step_indices(mb, indices)
+    values = jax.vmap(v, (None, axis, 0))(params, idx, mb["val"])
     return 0.5 * jnp.sum(mb["weight"] * (values - mb["target"]) ** 2) / n
 
 
@@ -184,9 +205,11 @@ def prepare(
     trajs: Trajectory,
     w: jax.Array,
     config: Any,
+    indices: np.ndarray | None = None,
 ) -> tuple[dict[str, jax.Array], jax.Array, Value]:
-    """A batch's steps for the epochs, flat (advantages normalised, targets in the new scale),
-    each episode's GAE advantages before normalisation, and V in the new scale (same values)."""
+    """A batch's steps for the epochs, flat (advantages normalised, targets in the new scale;
+    no indices where the features' are ``indices``), each episode's GAE advantages before
+    normalisation, and V in the new scale (same values)."""
     values = jax.vmap(jax.vmap(v, (None, 0, 0)), (None, 0, 0))
     v_old = value.scale * values(value.params, trajs.idx, trajs.val)
     adv = jax.vmap(gae, (0, 0, 0, None, None))(
@@ -197,8 +220,8 @@ def prepare(
     rms = jnp.sqrt(jnp.sum(weight * targets**2) / jnp.maximum(jnp.sum(weight), TINY))
     scale = jnp.where(rms > 0, rms, value.scale)
     log_prob = jax.vmap(jax.vmap(policy.log_prob, (None, 0, 0, 0)), (None, 0, 0, 0))
-    steps = {
-        "idx": trajs.idx,
+    steps = {} if indices is not None else {"idx": trajs.idx}
+    steps |= {
         "val": trajs.val,
         "action": trajs.action,
         "logp": log_prob(theta, trajs.idx, trajs.val, trajs.action),
@@ -241,6 +264,7 @@ class PPO:
             optax.clip_by_global_norm(config.ppo_max_grad_norm), optax.adam(config.adam_lr)
         )
         epochs, count = config.ppo_epochs, config.ppo_minibatches
+        indices = getattr(task.features, "fixed_indices", None)  # features.py
 
         def init(theta: Params) -> tuple[PPOState, Value]:
             value = Value(v.init(), jnp.ones((), jnp.float32))
@@ -249,11 +273,12 @@ class PPO:
         def loss(params: tuple[Params, jax.Array], mb: dict[str, jax.Array]) -> jax.Array:
             """The minibatch's loss (module doc): surrogate, value regression, entropy."""
             theta, value_params = params
-            total = policy_loss(policy, theta, mb, config.ppo_clip)
-            total += config.ppo_vf_coef * value_loss(v, value_params, mb)
+            total = policy_loss(policy, theta, mb, config.ppo_clip, indices)
+            total += config.ppo_vf_coef * value_loss(v, value_params, mb, indices)
             if config.ppo_ent_coef > 0:
                 n = jnp.maximum(jnp.sum(mb["mask"]), 1.0)
-                h = jax.vmap(entropy, (None, None, 0, 0))(policy, theta, mb["idx"], mb["val"])
+                idx, axis = step_indices(mb, indices)
+                h = jax.vmap(entropy, (None, None, axis, 0))(policy, theta, idx, mb["val"])
                 total -= config.ppo_ent_coef * jnp.sum(mb["weight"] * h) / n
             return total
 
@@ -266,12 +291,12 @@ class PPO:
             keys: jax.Array,
         ) -> Step:
             """One iteration of PPO on a run's batch of episodes with weights w."""
-            steps, adv, value = prepare(policy, theta, v, value, trajs, w, config)
+            steps, adv, value = prepare(policy, theta, v, value, trajs, w, config, indices)
             g_sqnorm = squared_norms(episode_gradients(policy, theta, trajs, adv))
             padded = -(-steps["mask"].shape[0] // count) * count
 
             def epoch(carry: tuple, key: jax.Array) -> tuple[tuple, None]:
-                order = jax.random.permutation(key, padded)
+                order = permutation(key, padded)
                 batches = jax.tree.map(lambda x: minibatches(x, order, count), steps)
 
                 def minibatch(carry: tuple, mb: dict[str, jax.Array]) -> tuple[tuple, None]:
