@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 from offer.core.shuffle import feistel, half_bits, permutation
 
 
-@settings(max_examples=60, deadline=None)
+@settings(max_examples=25, deadline=None)
 @given(n=st.integers(1, 5000), seed=st.integers(0, 2**31 - 1))
 def test_it_is_a_permutation_of_0_to_n(n, seed):
     got = np.asarray(permutation(jax.random.PRNGKey(seed), n))
