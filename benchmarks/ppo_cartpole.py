@@ -13,8 +13,10 @@ rejax then trains for offer's median steps. rejax runs in its own environment (i
 dependency of offer; rejax 0.1.3 fails on gymnax 1.x, whose step it unpacks into five values):
 
     python -m venv /tmp/rejax && /tmp/rejax/bin/pip install rejax==0.1.3 gymnax==0.0.9
-    python benchmarks/ppo_cartpole.py offer EPISODES > docs/ppo/cartpole.jsonl
-    /tmp/rejax/bin/python benchmarks/ppo_cartpole.py rejax STEPS >> docs/ppo/cartpole.jsonl
+    python benchmarks/ppo_cartpole.py offer 1000 > docs/ppo/cartpole.jsonl
+    /tmp/rejax/bin/python benchmarks/ppo_cartpole.py rejax 234171 >> docs/ppo/cartpole.jsonl
+
+(234,171: offer's median steps in that first line.)
     python benchmarks/ppo_cartpole.py --table docs/ppo/cartpole.jsonl
 """
 
