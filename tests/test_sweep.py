@@ -88,6 +88,17 @@ def test_another_sweeps_directory_is_refused(tmp_path, capsys):
     assert "holds no sweep" in capsys.readouterr().err
 
 
+def test_cells_chosen_by_a_pattern_that_matches_none_get_one_line_and_exit_2(tmp_path, capsys):
+    spec = tmp_path / "sweep.toml"
+    spec.write_text(TINY)
+    out = tmp_path / "out"
+    assert main(["sweep", str(spec), "--out", str(out), "--cells", "*seed=0", "robot-arm*"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--cells robot-arm* matches none of the cells" in err[0], err
+    assert "mountain-car-unaliased--alpha=0.03--seed=0" in err[0]  # the names to choose from
+    assert not out.exists()
+
+
 @pytest.mark.slow
 def test_a_local_sweep_resumes_with_only_the_rest_and_the_same_report(tmp_path, capsys):
     """An uninterrupted 4-cell sweep, and one stopped after two cells then run again: the
@@ -99,6 +110,16 @@ def test_a_local_sweep_resumes_with_only_the_rest_and_the_same_report(tmp_path, 
     assert main(["compare", str(tmp_path / "whole")]) == 0
     whole = rows_without_timing(tmp_path / "whole" / "compare.csv")
     assert len(whole) == 8 and {r["alpha"] for r in whole} == {"0.03", "0.05"}
+
+    # run in two parts by name (--cells) into one directory: the same report
+    parts = str(tmp_path / "by-name")
+    assert main(["sweep", str(spec_path), "--out", parts, "--cells", "*alpha=0.03*"]) == 0
+    status = json.loads((tmp_path / "by-name" / "sweep.json").read_text())["cells"]
+    assert sorted(r["status"] for r in status.values()) == ["done", "done", "pending", "pending"]
+    assert all(("alpha=0.03" in n) == (r["status"] == "done") for n, r in status.items())
+    assert main(["sweep", str(spec_path), "--out", parts, "--cells", "*alpha=0.05--seed=?"]) == 0
+    assert main(["compare", parts]) == 0
+    assert rows_without_timing(tmp_path / "by-name" / "compare.csv") == whole
 
     spec, out, index = prepare(spec_path, tmp_path / "parts")
     finished = []

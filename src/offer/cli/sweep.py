@@ -36,7 +36,7 @@ def check_cells_memory(spec: Spec) -> None:
 
 def _cmd_sweep(args: argparse.Namespace) -> int:
     """Run a sweep; the exit status is 0, or 10 + the number of failed cells (at most 110)."""
-    from offer.experiment.sweep.local import load_spec, prepare, run_local
+    from offer.experiment.sweep.local import load_spec, prepare, run_local, select_cells
 
     if args.backend == "ray":
         from offer.experiment.sweep.ray import require_ray
@@ -44,14 +44,17 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
         require_ray()
     elif args.address is not None:
         raise UsageError("--address is for --backend ray")
+    checked = load_spec(args.spec)
+    select_cells(checked, args.cells)  # a pattern that matches no cell, before anything is written
     if args.address is None:  # the cells run on this machine: do they fit in its memory?
-        check_cells_memory(load_spec(args.spec))
+        check_cells_memory(checked)
     spec, out, index = prepare(args.spec, args.out)
-    cells = spec.cells()
+    cells = select_cells(spec, args.cells)
+    chosen = "" if args.cells is None else f", {len(cells)} of them chosen by --cells"
     print(
-        f"sweep: {len(cells)} cells ({len(spec.tasks)} task(s) x {len(spec.points)} point(s) x "
-        f"{len(spec.seeds)} seed(s)), {', '.join(spec.algos)}, {spec.runs} runs each; "
-        f"backend {args.backend}; in {out}/",
+        f"sweep: {len(spec.cells())} cells ({len(spec.tasks)} task(s) x {len(spec.points)} "
+        f"point(s) x {len(spec.seeds)} seed(s)){chosen}, {', '.join(spec.algos)}, {spec.runs} "
+        f"runs each; backend {args.backend}; in {out}/",
         file=sys.stderr,
     )
 
@@ -62,14 +65,14 @@ def _cmd_sweep(args: argparse.Namespace) -> int:
     if args.backend == "ray":
         from offer.experiment.sweep.ray import run_ray
 
-        failed = run_ray(spec, out, index, log, args.address, bar)
+        failed = run_ray(spec, out, index, log, args.address, bar, cells)
     else:
 
         def cell_bar(label: str, total: int) -> Progress:
             return Progress(label, total, transient=True)
 
         with StopOnSignals() as signals:
-            failed = run_local(spec, out, index, log, signals.caught, bar, cell_bar)
+            failed = run_local(spec, out, index, log, signals.caught, bar, cell_bar, cells)
     print(f"sweep: {len(cells) - failed} of {len(cells)} cells done; {failed} failed ({out}/)")
     return SWEEP_FAILED + min(failed, 100) if failed else 0
 
@@ -89,6 +92,14 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     sweep.add_argument("spec", help="the sweep's TOML file")
     sweep.add_argument("--out", required=True, help="the sweep's directory (re-run to resume)")
     sweep.add_argument("--backend", choices=("local", "ray"), default="local")
+    sweep.add_argument(
+        "--cells",
+        nargs="+",
+        default=None,
+        metavar="PATTERN",
+        help="run only the cells whose names match one of these shell patterns "
+        "('helicopter-gust--*'); default: every cell",
+    )
     sweep.add_argument(
         "--address", default=None, help="an existing Ray cluster (e.g. auto); default: a new one"
     )

@@ -20,10 +20,13 @@ evaluate``, ``--resume`` work on it) named from its parameters; ``sweep.json`` i
 their status, error, timestamps and wall time. A finished cell is never recomputed; a cell
 stopped part-way continues from its checkpoint. Backends: ``local`` (the cells one after
 another in this process) and ``ray`` (``sweep_ray.py``), which give the same numbers.
+``select_cells`` picks some of a spec's cells by name (``offer sweep --cells``), so that a sweep
+can be run in parts, on several machines or across sessions, into one directory or several.
 """
 
 from __future__ import annotations
 
+import fnmatch
 import hashlib
 import itertools
 import json
@@ -32,7 +35,7 @@ import re
 import time
 import tomllib
 import traceback
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
@@ -495,6 +498,20 @@ def prepare(spec_path: str | Path, out: str | Path) -> tuple[Spec, Path, Index]:
     return spec, out, Index(out, spec, text)
 
 
+def select_cells(spec: Spec, patterns: Sequence[str] | None) -> list[Cell]:
+    """The spec's cells whose names match one of the shell-style ``patterns``
+    (``helicopter-gust--*``), in the spec's order; every cell for None. A pattern that matches
+    no cell is an error that lists the names."""
+    cells = spec.cells()
+    if patterns is None:
+        return cells
+    unmatched = [p for p in patterns if not any(fnmatch.fnmatchcase(c.name, p) for c in cells)]
+    if unmatched:
+        names = ", ".join(c.name for c in cells)
+        raise SweepError(f"--cells {' '.join(unmatched)} matches none of the cells: {names}")
+    return [c for c in cells if any(fnmatch.fnmatchcase(c.name, p) for p in patterns)]
+
+
 def run_local(
     spec: Spec,
     out: Path,
@@ -503,10 +520,12 @@ def run_local(
     stop: Callable[[], bool],
     cells_done: Callable[[int], None] | None = None,
     progress: ProgressFactory | None = None,
+    cells: Sequence[Cell] | None = None,
 ) -> int:
-    """The cells one after another in this process; returns how many failed. ``cells_done(n)``
-    is told after each cell (the sweep's bar), ``progress`` makes the cells' own bars."""
-    cells = spec.cells()
+    """The cells (default: the spec's every cell) one after another in this process; returns how
+    many failed. ``cells_done(n)`` is told after each cell (the sweep's bar), ``progress`` makes
+    the cells' own bars."""
+    cells = spec.cells() if cells is None else cells
     failed = 0
     for i, cell in enumerate(cells, 1):
         if index.done(cell.name):

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import time
 import warnings
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -44,9 +44,11 @@ def run_ray(
     log: Callable[[str], None],
     address: str | None = None,
     cells_done: Callable[[int], None] | None = None,
+    cells: Sequence[Cell] | None = None,
 ) -> int:
-    """Submit every unfinished cell as a Ray task (``num_cpus`` each); returns how many failed.
-    ``cells_done(n)`` is told how many cells are finished (the sweep's bar)."""
+    """Submit every unfinished cell (of ``cells``, default the spec's every cell) as a Ray task
+    (``num_cpus`` each); returns how many failed. ``cells_done(n)`` is told how many cells are
+    finished (the sweep's bar)."""
     ray = require_ray()
     with warnings.catch_warnings():  # Ray forks and execs its own processes, which JAX warns of
         warnings.filterwarnings("ignore", message="os.fork", category=RuntimeWarning)
@@ -62,7 +64,7 @@ def run_ray(
                 "no cell could ever start"
             )
         remote = ray.remote(num_cpus=spec.num_cpus, max_retries=spec.max_retries)(_cell_task)
-        cells = spec.cells()
+        cells = spec.cells() if cells is None else cells
         pending, failed = {}, 0
         for cell in cells:
             if index.done(cell.name):
