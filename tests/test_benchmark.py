@@ -11,6 +11,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given
+from hypothesis import strategies as st
 
 from offer.cli import main
 from offer.core.algorithm import algorithms
@@ -25,6 +27,7 @@ from offer.studies.benchmark import (
     steps_text,
     steps_to,
 )
+from offer.studies.benchmark_tables import _floats, _read_floats
 from offer.tasks.loading import load_task
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -144,21 +147,25 @@ def test_the_benchmark_runs_end_to_end_at_a_tiny_budget(tmp_path, capsys):
     spec["thresholds"] = {t: v for t, v in spec["thresholds"].items() if t in TINY_TASKS}
     path = tmp_path / "tiny.toml"
     path.write_text(_toml(spec))
-    out, report_dir = tmp_path / "sweep", tmp_path / "report"
-    assert main(["sweep", str(path), "--out", str(out)]) == 0
+    # in two parts, as across sessions: the learners' cells, then the paper's in another sweep
+    part, out, report_dir = tmp_path / "part", tmp_path / "sweep", tmp_path / "report"
+    assert main(["sweep", str(path), "--out", str(part), "--cells", "*learner=p*"]) == 0
+    paper = [f"{t}--{p}seed=0" for t in TINY_TASKS for p in ("", "preset=robust--")]
+    assert main(["sweep", str(path), "--out", str(out), "--cells", *paper]) == 0
+    assert main(["benchmark", str(part), "--out", str(tmp_path / "tables")]) == 0
+    assert "4 cell(s) not done, left out" in (tmp_path / "tables" / "report.md").read_text()
+    assert main(["benchmark", str(tmp_path / "tables"), str(out), "--out", str(report_dir)]) == 0
     methods = spec["algos"] + [f"{a}+{lr}" for lr in ("pgpe", "ppo") for a in spec["algos"]]
     # equal budgets, from the results: episodes per run = iterations x batch_size, per task
     for task in TINY_TASKS:
         per_run = {}
-        for cell in out.glob(f"{task}--*"):
+        for cell in [*out.glob(f"{task}--*"), *part.glob(f"{task}--*")]:
             for c in json.loads((cell / "config.json").read_text())["configs"]:
                 spread = 2 if c["learner"] == "pgpe" else 1  # a pair per draw
                 per_run[(cell.name, c["algo"])] = c["episodes"] * c["batch_size"] * spread
         assert len(per_run) == len(methods) and set(per_run.values()) == {40}, per_run
         assert per_run[(f"{task}--seed=0", "epopt")] == 40
         assert per_run[(f"{task}--batch_size=10--learner=pgpe--preset=robust--seed=0", "offer")]
-    capsys.readouterr()
-    assert main(["benchmark", str(out), "--out", str(report_dir)]) == 0
     text = (report_dir / "report.md").read_text()
     assert "| task | best: expected penalty | within 2 s.e. | best: CVaR_0.1 |" in text
     assert "| best at equal env steps | within 2 s.e. |" in text
@@ -186,6 +193,23 @@ def test_the_benchmark_runs_end_to_end_at_a_tiny_budget(tmp_path, capsys):
         assert math.isfinite(float(r["cvar_0.1"]))
         assert float(r["cvar_0.1"]) >= float(r["penalty"]) * (1 - 1e-6)
 
+    # the tables are what the report is made from: read back, the same report byte for byte;
+    # and the report from the two sweeps themselves is the one made through part's tables
+    tables = ["report.md", "runs.csv", "curves.csv", "benchmark.json"]
+    for again in (["benchmark", str(report_dir)], ["benchmark", str(part), str(out)]):
+        assert main([*again, "--out", str(tmp_path / "again")]) == 0
+        for name in tables:
+            assert (tmp_path / "again" / name).read_text() == (report_dir / name).read_text()
+    capsys.readouterr()
+    # a report's directory keeps its cells: overwriting it from fewer sources is refused, and
+    # a cell in two sources is too
+    assert main(["benchmark", str(out), "--out", str(report_dir)]) == 2
+    assert (
+        "holds a benchmark with 8 cell(s) that none of the sources has" in capsys.readouterr().err
+    )
+    assert main(["benchmark", str(report_dir), str(out), "--out", str(tmp_path / "x")]) == 2
+    assert "is done in both" in capsys.readouterr().err
+
 
 def test_equal_steps_is_the_fewest_final_steps_and_each_run_is_read_at_its_last_point_below():
     penalty = np.array([[9.0, 7.0, 5.0, 3.0], [8.0, 6.0, 4.0, 2.0]])
@@ -197,3 +221,17 @@ def test_equal_steps_is_the_fewest_final_steps_and_each_run_is_read_at_its_last_
     a.curve_steps = list(steps)
     b.curve_steps = [np.array([0.0, 7.0, 25.0, 26.0])]
     assert equal_steps([a, b]) == 26.0  # b's only run ends first; a's runs end at 30 and 60
+
+
+@given(st.lists(st.floats(width=32), min_size=1, max_size=8), st.booleans())
+def test_curves_csv_keeps_every_value_exact(values, widen):
+    """A curve's values (a record's float32s, or float64s where a task gives them) come back
+    from curves.csv's text as the same float64 numbers, nan, inf and -0.0 included."""
+    x = np.asarray(values, dtype=float)
+    if widen:  # float64 values that are no float32
+        x = x * (1 + 2.0**-40)
+    text, kind = _floats(x)
+    assert kind == ("float32" if np.all((x.astype(np.float32) == x) | np.isnan(x)) else "float64")
+    back = _read_floats(text, kind)
+    np.testing.assert_array_equal(back, x)
+    assert np.array_equal(np.signbit(back), np.signbit(x))

@@ -1,4 +1,4 @@
-"""``offer benchmark``: the rare-event benchmark's report from a finished ``offer sweep``."""
+"""``offer benchmark``: the rare-event benchmark's report, from sweeps and earlier reports."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ def _cmd_benchmark(args: argparse.Namespace) -> None:
 
     if args.eval_episodes is not None and args.eval_episodes < 1:
         raise UsageError(f"--eval-episodes must be >= 1, got {args.eval_episodes}")
-    paths = report(args.dir, args.out, args.eval_episodes)
+    paths = report(args.dirs, args.out, args.eval_episodes)
     print(paths["report"].read_text())
     print(f"wrote {', '.join(str(p) for p in paths.values())}")
 
@@ -22,8 +22,14 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     cmd = sub.add_parser(
         "benchmark", help="the rare-event benchmark's report (report.md) from a sweep"
     )
-    cmd.add_argument("dir", help="the sweep's directory (offer sweep SPEC --out DIR)")
-    cmd.add_argument("--out", default=None, help="where to write (default: the sweep's DIR)")
+    cmd.add_argument(
+        "dirs",
+        nargs="+",
+        metavar="DIR",
+        help="sweep directories (offer sweep SPEC --out DIR) and directories of earlier reports "
+        "(their benchmark.json and tables) of the same spec, whose cells it joins into one report",
+    )
+    cmd.add_argument("--out", default=None, help="where to write (default: the first DIR)")
     cmd.add_argument(
         "--eval-episodes",
         type=int,

@@ -15,20 +15,18 @@ of the best, on the expected penalty and on CVaR.
 
 from __future__ import annotations
 
-import csv
 import json
 import math
 import re
 import tomllib
-from collections.abc import Iterator
-from dataclasses import dataclass, field
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from offer.core.learner import get_learner, learners
-from offer.errors import InputError
 from offer.experiment.record import RUNS
 from offer.experiment.stats import breakdown, fmt, fmt_like, mean_se, shown_name
 from offer.experiment.sweep.local import (
@@ -40,42 +38,23 @@ from offer.experiment.sweep.local import (
     parse_spec,
     split_method,
 )
+from offer.studies.benchmark_tables import (
+    TABLES,
+    BenchmarkError,
+    Method,
+    Source,
+    is_tables,
+    merge,
+    read_tables,
+    write_tables,
+)
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
-REPORT, RUNS_CSV = "report.md", "runs.csv"
+REPORT = "report.md"
 WITHIN = 2.0  # a method ranks with the best when within this many s.e. of the difference
 CVAR_LABEL = "CVaR_0.1"
-
-
-class BenchmarkError(InputError):
-    """A directory that is not a finished sweep the report can be made from."""
-
-
-@dataclass
-class Method:
-    """One method's runs on one task, over the seeds' cells: final values per run and curves."""
-
-    task: str  # the task's spec in the sweep (a name, or file.py:function)
-    name: str  # the task's own name (config.json)
-    method: str  # the algos entry: offer, offer+robust, epopt, ...
-    keys: list[tuple[int, int]] = field(default_factory=list)  # (seed, run) of each run
-    penalty: list[float] = field(default_factory=list)
-    columns: dict[str, list[float]] = field(default_factory=dict)  # penalty_<s>, marginal_<v>
-    cvar: list[float] = field(default_factory=list)
-    env_steps: list[float] = field(default_factory=list)  # at the end of each run
-    curve_steps: list[np.ndarray] = field(default_factory=list)  # per run, per point
-    curve_penalty: list[np.ndarray] = field(default_factory=list)
-    episodes: set[int] = field(default_factory=set)  # per run: iterations x batch_size
-    default_episodes: int = 0  # the task's default episodes per run (m = 1)
-    wall_s: float = 0.0  # every cell's wall time for this method, added
-    eval_episodes: int = 0
-
-    def array(self, what: str) -> np.ndarray:
-        """A per-run list as an array (``penalty``, ``cvar``, ``env_steps`` or a column)."""
-        values = self.columns[what] if what in self.columns else getattr(self, what)
-        return np.asarray(values, dtype=float)
 
 
 @dataclass(frozen=True)
@@ -188,7 +167,10 @@ def _entry(method: str) -> str:
 def read_sweep(directory: Path) -> tuple[Spec, str, dict[str, Any]]:
     """The sweep's spec (its copy in the directory), that text, and its index's cells."""
     if not (directory / INDEX).is_file() or not (directory / SPEC_COPY).is_file():
-        raise BenchmarkError(f"{directory} is not a sweep's directory (no {INDEX} or {SPEC_COPY})")
+        raise BenchmarkError(
+            f"{directory} is not a sweep's directory (no {INDEX} or {SPEC_COPY}) nor a "
+            f"benchmark's (no {TABLES})"
+        )
     text = (directory / SPEC_COPY).read_text()
     try:
         spec = parse_spec(tomllib.loads(text))
@@ -238,12 +220,10 @@ class _Evaluator:
         return task, np.asarray(strata.mean), np.asarray(strata.cvar)
 
 
-def collect(
-    directory: str | Path, eval_episodes: int | None = None
-) -> tuple[Spec, str, dict[str, Any], list[Method]]:
-    """The sweep's spec, its text, its cells' records and every (task, method)'s runs, in the
-    spec's order; the final policies evaluated with ``eval_episodes`` per stratum (default:
-    each run's own, with its last evaluation's keys)."""
+def collect(directory: str | Path, eval_episodes: int | None = None) -> Source:
+    """A sweep's spec, its text, its cells' records and every (task, method)'s runs; the final
+    policies evaluated with ``eval_episodes`` per stratum (default: each run's own, with its last
+    evaluation's keys)."""
     from offer.core.evaluate import combine_strata
     from offer.experiment.results import load_results, marginals
 
@@ -251,11 +231,14 @@ def collect(
     spec, text, cells = read_sweep(directory)
     evaluate = _Evaluator(eval_episodes)
     found: dict[tuple[str, str], Method] = {}
+    versions: list[dict[str, str]] = []
     for name, record in cells.items():
         if record.get("status") != "done":
             continue
         results = load_results(directory / name)
         config, curves = results["config"], results["curves"]
+        trained = {k: v for k, v in config.get("versions", {}).items() if k in ("offer", "jax")}
+        versions += [] if trained in versions else [trained]
         configs = {c["algo"]: c for c in config["configs"]}
         params = record.get("params", {})
         for algo in results["summary"]:
@@ -289,17 +272,42 @@ def collect(
             spread = get_learner(recorded.get("learner", "paper")).spread
             m.episodes.add(int(recorded["episodes"]) * int(recorded["batch_size"]) * spread)
             m.wall_s += float(config.get("wall_time_s", {}).get(algo, math.nan))
-    order = {entry: i for i, entry in enumerate(spec.algos)}
+    methods = list(found.values())
+    return Source(spec, text, cells, methods, eval_episodes, versions, [directory.name])
+
+
+def ordered(spec: Spec, methods: list[Method]) -> list[Method]:
+    """The methods in the spec's task order, then the learners' (the paper's first), then the
+    algos entries'."""
+    tasks = {t: i for i, t in enumerate(spec.tasks)}
+    entries = {entry: i for i, entry in enumerate(spec.algos)}
     ranked = {name: i for i, name in enumerate(learners())}
 
     def place(m: Method) -> tuple[int, int, int]:
-        """The spec's task order, then the learners' (the paper's first), then the algos'."""
         learner = split_method(m.method)[2]
-        return tasks.get(m.task, 0), ranked.get(learner, 0), order.get(_entry(m.method), 0)
+        return tasks.get(m.task, 0), ranked.get(learner, 0), entries.get(_entry(m.method), 0)
 
-    tasks = {t: i for i, t in enumerate(spec.tasks)}
-    methods = sorted(found.values(), key=place)
-    return spec, text, cells, methods
+    return sorted(methods, key=place)
+
+
+def gather(directories: Sequence[str | Path], eval_episodes: int | None = None) -> Source:
+    """Every source as one (``merge``): a sweep's directory is collected (its final policies
+    evaluated), a benchmark's (its benchmark.json) read back."""
+    sources, where = [], []
+    for directory in map(Path, directories):
+        if (directory / INDEX).is_file() or not is_tables(directory):
+            sources.append(collect(directory, eval_episodes))
+        else:
+            tables = read_tables(directory)
+            if eval_episodes is not None and eval_episodes != tables.eval_episodes:
+                raise BenchmarkError(
+                    f"--eval-episodes is for sweeps: {directory} holds a benchmark's tables, "
+                    f"whose final policies were evaluated with "
+                    f"{tables.eval_episodes or 'their own'} episodes per stratum"
+                )
+            sources.append(tables)
+        where.append(str(directory))
+    return merge(sources, where)
 
 
 def _with_median(x: np.ndarray) -> str:
@@ -564,18 +572,47 @@ def _csv_rows(
             yield row
 
 
+def _check_out(out: Path, directories: Sequence[Path], source: Source) -> None:
+    """Refuse an ``out`` that holds a benchmark's tables with cells that none of the sources
+    has: writing there would lose them (name it as a source too, to add to it)."""
+    if not is_tables(out) or any(out.resolve() == d.resolve() for d in directories):
+        return
+    lost = sorted(read_tables(out).done() - source.done())
+    if lost:
+        raise BenchmarkError(
+            f"--out {out} holds a benchmark with {len(lost)} cell(s) that none of the sources has "
+            f"({', '.join(lost[:3])}{', ...' if len(lost) > 3 else ''}): name it as a source too, "
+            "to add to it, or choose another --out"
+        )
+
+
+def _made_from(sweeps: list[str]) -> str:
+    """The report's first line's sources: 'the sweep `a`' or 'the sweeps `a`, `b`'."""
+    names = ", ".join(f"`{s}`" for s in dict.fromkeys(sweeps))
+    return f"the sweep{'s' * (len(set(sweeps)) > 1)} {names}"
+
+
 def report(
-    directory: str | Path, out: str | Path | None = None, eval_episodes: int | None = None
+    directories: str | Path | Sequence[str | Path],
+    out: str | Path | None = None,
+    eval_episodes: int | None = None,
 ) -> dict[str, Path]:
-    """Write report.md, runs.csv and one figure per task into ``out`` (default: the sweep's
-    directory); return their paths (the figures' under their tasks' names)."""
+    """Write report.md, one figure per task and the tables (runs.csv, curves.csv,
+    benchmark.json) into ``out`` (default: the first source's directory), from sweeps and
+    earlier benchmarks' tables (``gather``); return their paths (the figures' under their tasks'
+    names)."""
     from offer.experiment.provenance import machine
 
-    directory = Path(directory)
-    out = Path(out) if out is not None else directory
-    spec, text, cells, methods = collect(directory, eval_episodes)
+    if isinstance(directories, str | Path):
+        directories = [directories]
+    directories = [Path(d) for d in directories]
+    out = Path(out) if out is not None else directories[0]
+    source = gather(directories, eval_episodes)
+    spec, text, cells = source.spec, source.text, source.cells
+    methods = ordered(spec, source.methods)
     if not methods:
-        raise BenchmarkError(f"{directory} has no finished cells")
+        raise BenchmarkError(f"{', '.join(map(str, directories))}: no finished cells")
+    _check_out(out, directories, source)
     out.mkdir(parents=True, exist_ok=True)
     by_task: dict[str, list[Method]] = {}
     for m in methods:
@@ -585,12 +622,12 @@ def report(
         f"# Rare-event benchmark: {len(by_task)} task(s) x {len({m.method for m in methods})} "
         "method(s)",
         "",
-        f"Written by `offer benchmark` (`offer.studies.benchmark`) from the sweep "
-        f"`{directory.name}` (its spec is at the end); not edited by hand.",
+        f"Written by `offer benchmark` (`offer.studies.benchmark`) from {_made_from(source.sweeps)}"
+        " (the spec is at the end); not edited by hand.",
         "",
         " ".join(budget_lines(spec, methods)),
         "",
-        *_reading(eval_episodes, sorted({m.eval_episodes for m in methods})),
+        *_reading(source.eval_episodes, sorted({m.eval_episodes for m in methods})),
         "",
         _row(
             [
@@ -607,7 +644,7 @@ def report(
     ]
     sections: list[str] = []
     records: list[dict[str, Any]] = []
-    paths = {"report": out / REPORT, "runs": out / RUNS_CSV}
+    paths = {"report": out / REPORT}
     for task, mine in by_task.items():
         given = spec.thresholds.get(task)
         threshold = default_threshold(mine) if given is None else given
@@ -635,17 +672,19 @@ def report(
         sections += [heading, "", f"![{name}]({paths[name].name})", "", *table, ""]
         records += _csv_rows(name, mine, reach, threshold)
     lines += ["", *sections]
-    missing = [f"{n} ({r.get('status')})" for n, r in cells.items() if r.get("status") != "done"]
+    done = source.done()
+    missing = [f"{n} ({r.get('status')})" for n, r in cells.items() if n not in done]
     if missing:
         lines += [f"**{len(missing)} cell(s) not done, left out**: {', '.join(missing)}.", ""]
-    done = [n for n, r in cells.items() if r.get("status") == "done"]
     wall = sum(float(cells[n].get("wall_s", 0.0)) for n in done)
-    versions = json.loads((directory / done[0] / "config.json").read_text()).get("versions", {})
+    trained = "; ".join(
+        f"offer {v.get('offer', '?')}, JAX {v.get('jax', '?')}" for v in source.versions
+    )
     here = machine()
     lines += [
-        f"Trained with offer {versions.get('offer', '?')}, JAX {versions.get('jax', '?')}; the "
-        f"cells' wall time in all: {wall:.0f} s ({len(done)} cells). This report was made on "
-        f"{here['cpu']} ({here['cores']} cores, {here['backend']}).",
+        f"Trained with {trained or 'unrecorded versions'}; the cells' wall time in all: "
+        f"{wall:.0f} s ({len(done)} cells). This report was made on {here['cpu']} "
+        f"({here['cores']} cores, {here['backend']}).",
         "",
         "The spec (`offer sweep SPEC --out DIR`, then `offer benchmark DIR`):",
         "",
@@ -655,8 +694,5 @@ def report(
         "",
     ]
     paths["report"].write_text("\n".join(lines))
-    with paths["runs"].open("w", newline="") as f:
-        writer = csv.DictWriter(f, list(dict.fromkeys(k for r in records for k in r)), restval="")
-        writer.writeheader()
-        writer.writerows(records)
+    paths |= write_tables(out, replace(source, methods=methods), records)
     return paths
