@@ -3,7 +3,8 @@
 ``offer benchmark SWEEPDIR --out DIR`` reads a finished ``offer sweep``
 (``benchmarks/rare-events.toml``, say) and writes ``report.md``, one figure per task and
 ``runs.csv`` (every run's final values). A method is an ``algos`` entry of the spec (``offer``,
-``offer+robust``, ...), ``+pgpe`` added for a cell under that learner (dashed in the figures);
+``offer+robust``, ...), ``+pgpe`` added for a cell under that learner (a line style and marker
+of its own in the figures);
 its runs are those of every seed's cell. Per task and
 method: the final expected penalty under p and per stratum, CVaR_0.1, both from the stratified
 evaluation of the saved final policies (``evaluate_strata`` with the keys of the run's last
@@ -55,6 +56,8 @@ if TYPE_CHECKING:
 REPORT = "report.md"
 WITHIN = 2.0  # a method ranks with the best when within this many s.e. of the difference
 CVAR_LABEL = "CVaR_0.1"
+LINE_STYLES = ("-", "--", ":", "-.")  # per learner, in the order of learners(): paper, pgpe, ppo
+MARKERS = ("o", "s", "^", "v")
 
 
 @dataclass(frozen=True)
@@ -425,7 +428,8 @@ def figure_of(methods: list[Method], threshold: float) -> Figure:
     entries = {m.method: _entry(m.method) for m in methods}
     by_entry = colours_of(entries.values())  # a colour per algos entry, whatever the learner
     colours = {m: by_entry[e] for m, e in entries.items()}
-    dashed = {m: split_method(m)[2] != DEFAULT_LEARNER for m in entries}  # another learner
+    order = {name: i for i, name in enumerate(learners())}  # a learner's line style and marker
+    nth = {m: order.get(split_method(m)[2], 0) for m in entries}
     fig = Figure(figsize=(15, max(4.0, 0.35 * len(methods) + 2.5)))
     ax_curve, ax_pen, ax_cvar = fig.subplots(1, 3, width_ratios=[1.6, 1, 1])
     shown = [np.array([threshold])]
@@ -435,7 +439,7 @@ def figure_of(methods: list[Method], threshold: float) -> Figure:
         se = np.nan_to_num(se)
         low = np.maximum(mean - se, 0.0) if np.all(penalty >= 0) else mean - se  # stop at 0
         x = steps.mean(axis=0)
-        style = "--" if dashed[m.method] else "-"
+        style = LINE_STYLES[nth[m.method] % len(LINE_STYLES)]
         ax_curve.plot(x, mean, style, color=colours[m.method], label=label_of(m.method))
         ax_curve.fill_between(x, low, mean + se, color=colours[m.method], alpha=0.12)
         shown.append(mean)
@@ -461,7 +465,7 @@ def figure_of(methods: list[Method], threshold: float) -> Figure:
             mean, se = (float(v) for v in mean_se(x))
             se = 0.0 if math.isnan(se) else se
             low = min(se, mean) if np.all(x >= 0) else se  # a bar stops at 0
-            marker = "s" if dashed[m.method] else "o"
+            marker = MARKERS[nth[m.method] % len(MARKERS)]
             ax.errorbar(mean, i, xerr=[[low], [se]], fmt=marker, color=colours[m.method], capsize=3)
             ax.plot(float(np.median(x)), i, "D", mfc="none", color=colours[m.method], ms=7)
             values += [mean - low, mean + se, float(np.median(x))]
