@@ -42,6 +42,10 @@ def test_the_benchmark_has_robust_and_per_method_rows_next_to_the_faithful_one()
     assert learners["offer", "pgpe"]["episodes_per_iteration"] == 100  # 50 pairs
     assert learners["offer", "ppo"]["episodes_per_iteration"] == 50
     assert "| mountain-car-unaliased | offer | pgpe | 100 |" in table
+    for lr in ("paper", "pgpe", "ppo"):  # offer's episodes per second over pg's, same learner
+        offer, pg = learners["offer", lr], learners["pg", lr]
+        assert offer["offer_vs_pg"] == offer["episodes_per_s"] / pg["episodes_per_s"]
+        assert pg["offer_vs_pg"] == offer["offer_vs_pg"]
 
 
 def test_a_negative_helicopter_runs_is_refused_in_one_line(capsys):

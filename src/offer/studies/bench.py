@@ -222,7 +222,9 @@ def bench_learners(
 ) -> list[dict[str, Any]]:
     """``offer`` and ``pg`` under each registered learner at ``runs`` runs, as many episodes per
     run (a batched learner's defaults, its budget converted: ``with_learner``), timed in rounds
-    that take them in turn; the median rate and its ratio to the paper's learner's, same algo."""
+    that take them in turn; the median rate and its ratio to the paper's learner's, same algo;
+    the median episodes per second, and offer's over pg's under the same learner (what OFFER's
+    proposal, weights and Alg. 5 cost per episode, whatever its episodes' lengths)."""
     cases = [(a, lr) for a in ("offer", "pg") for lr in learners()]
     tuned = task.learner_defaults
     configs = {
@@ -231,11 +233,15 @@ def bench_learners(
     }
     prepared = {case: prepare(task, c, runs) for case, c in configs.items()}
     rates: dict[tuple[str, str], list[float]] = {case: [] for case in cases}
+    per_episode: dict[tuple[str, str], list[float]] = {case: [] for case in cases}
     for _ in range(rounds):
         for case in cases:
             used, seconds = prepared[case].time()
             rates[case].append(used / seconds)
+            episodes = configs[case].episodes * episodes_per_iteration(configs[case]) * runs
+            per_episode[case].append(episodes / seconds)
     median = {case: float(np.median(r)) for case, r in rates.items()}
+    episodes_s = {case: float(np.median(r)) for case, r in per_episode.items()}
     return [
         {
             "task": task.name,
@@ -247,6 +253,8 @@ def bench_learners(
             "env_steps_per_s": median[a, lr],
             "rates": rates[a, lr],
             "vs_paper": median[a, lr] / median[a, "paper"],
+            "episodes_per_s": episodes_s[a, lr],
+            "offer_vs_pg": episodes_s["offer", lr] / episodes_s["pg", lr],
             "compile_s": prepared[a, lr].compile_s,
         }
         for a, lr in cases
@@ -610,14 +618,15 @@ def format_learners(rows: list[dict[str, Any]]) -> list[str]:
         "(medians of rounds taking them in turn)",
         "",
         "| task | algo | learner | episodes per iteration | used env steps/s | "
-        "/ the paper's learner's | compile s |",
-        "|---|---|---|---:|---:|---:|---:|",
+        "/ the paper's learner's | episodes/s | offer / pg, episodes/s | compile s |",
+        "|---|---|---|---:|---:|---:|---:|---:|---:|",
     ]
     for row in rows:
         lines.append(
             f"| {row['task']} | {row['algo']} | {row['learner']} | "
             f"{row['episodes_per_iteration']} | {row['env_steps_per_s']:,.0f} | "
-            f"{row['vs_paper']:.2f}x | {row['compile_s']:.1f} |"
+            f"{row['vs_paper']:.2f}x | {row['episodes_per_s']:,.0f} | "
+            f"{row['offer_vs_pg']:.2f}x | {row['compile_s']:.1f} |"
         )
     return lines
 
