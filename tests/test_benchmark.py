@@ -17,6 +17,7 @@ from hypothesis import strategies as st
 from offer.cli import main
 from offer.core.algorithm import algorithms
 from offer.core.learner import episodes_per_iteration
+from offer.errors import InputError
 from offer.experiment.sweep.local import cell_configs, load_spec, split_entry
 from offer.studies.benchmark import (
     Method,
@@ -235,3 +236,69 @@ def test_curves_csv_keeps_every_value_exact(values, widen):
     back = _read_floats(text, kind)
     np.testing.assert_array_equal(back, x)
     assert np.array_equal(np.signbit(back), np.signbit(x))
+
+
+def _source(seed: int, runs: int = 2, eval_episodes: int | None = None, spec_runs: int = 2):
+    """A one-cell, one-method Source of seed ``seed`` (synthetic values: seed x 10 + run)."""
+    from offer.experiment.sweep.local import parse_spec
+    from offer.studies.benchmark_tables import Source
+
+    text = f'tasks = ["robot-arm"]\nalgos = ["offer"]\nruns = {spec_runs}\nseeds = [0, 1]\n'
+    m = Method("robot-arm", "robot-arm", "offer", default_episodes=10_000, eval_episodes=100)
+    m.keys = [(seed, r) for r in range(runs)]
+    m.penalty = [10.0 * seed + r for r in range(runs)]
+    m.cvar = [20.0 * seed + r for r in range(runs)]
+    m.columns = {"penalty_none": list(m.penalty)}
+    m.env_steps = [1000.0 + r for r in range(runs)]
+    m.curve_steps = [np.array([0.0, 1000.0 + r]) for r in range(runs)]
+    m.curve_penalty = [np.array([70.0, m.penalty[r]]) for r in range(runs)]
+    m.episodes, m.wall_s = {10_000}, 1.5 + seed
+    cell = f"robot-arm--seed={seed}"
+    cells = {cell: {"task": "robot-arm", "seed": seed, "params": {}, "status": "done"}}
+    return Source(
+        parse_spec(tomllib.loads(text)), text, cells, [m], eval_episodes, [], [f"s{seed}"]
+    )
+
+
+def test_merging_joins_a_method_s_seeds_and_refuses_sources_that_do_not_belong_together():
+    from offer.studies.benchmark_tables import BenchmarkError, merge
+
+    joined = merge([_source(0), _source(1)], ["a", "b"])
+    (m,) = joined.methods
+    assert m.keys == [(0, 0), (0, 1), (1, 0), (1, 1)] and m.penalty == [0.0, 1.0, 10.0, 11.0]
+    assert m.columns["penalty_none"] == m.penalty and m.cvar == [0.0, 1.0, 20.0, 21.0]
+    assert len(m.curve_penalty) == 4 and m.wall_s == 1.5 + 2.5
+    assert joined.done() == {"robot-arm--seed=0", "robot-arm--seed=1"}
+    assert joined.sweeps == ["s0", "s1"]
+    with pytest.raises(BenchmarkError, match="cell robot-arm--seed=0 is done in both a and b"):
+        merge([_source(0), _source(0)], ["a", "b"])
+    with pytest.raises(BenchmarkError, match="b and a come from different sweep specs"):
+        merge([_source(0), _source(1, spec_runs=3)], ["a", "b"])
+    with pytest.raises(BenchmarkError, match="evaluated the final policies differently"):
+        merge([_source(0), _source(1, eval_episodes=50)], ["a", "b"])
+
+
+def test_the_tables_read_back_as_the_source_they_were_written_from(tmp_path):
+    from offer.studies.benchmark import _csv_rows
+    from offer.studies.benchmark_tables import merge, read_tables, write_tables
+
+    source = merge([_source(0), _source(1)], ["a", "b"])
+    (m,) = source.methods
+    m.curve_penalty[0] = np.array([70.0, 0.1])  # a float64 that is no float32, in one run
+    m.penalty[1] = math.inf  # a crashed run's penalty
+    reach = {"offer": np.array([1000.0, np.inf, 500.0, 1001.0])}
+    write_tables(tmp_path, source, list(_csv_rows("robot-arm", source.methods, reach, 20.0)))
+    back = read_tables(tmp_path)
+    assert (back.spec, back.text, back.cells) == (source.spec, source.text, source.cells)
+    assert (back.eval_episodes, back.versions, back.sweeps) == (None, [], ["s0", "s1"])
+    (b,) = back.methods
+    for name in ("task", "name", "method", "keys", "penalty", "columns", "cvar", "env_steps"):
+        assert getattr(b, name) == getattr(m, name), name
+    for name in ("episodes", "default_episodes", "wall_s", "eval_episodes"):
+        assert getattr(b, name) == getattr(m, name), name
+    curves = zip(b.curve_penalty + b.curve_steps, m.curve_penalty + m.curve_steps, strict=True)
+    for got, want in curves:
+        np.testing.assert_array_equal(got, want)
+    (tmp_path / "curves.csv").write_text("task,method,seed,run,env_steps,penalty\n")
+    with pytest.raises(InputError, match="runs.csv and curves.csv hold different runs"):
+        read_tables(tmp_path)
