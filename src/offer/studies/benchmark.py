@@ -1,17 +1,18 @@
 """The rare-event benchmark's report: every method of a sweep, per task, at an equal budget.
 
-``offer benchmark SWEEPDIR --out DIR`` reads a finished ``offer sweep``
-(``benchmarks/rare-events.toml``, say) and writes ``report.md``, one figure per task and
-``runs.csv`` (every run's final values). A method is an ``algos`` entry of the spec (``offer``,
-``offer+robust``, ...), ``+pgpe`` added for a cell under that learner (a line style and marker
-of its own in the figures);
-its runs are those of every seed's cell. Per task and
-method: the final expected penalty under p and per stratum, CVaR_0.1, both from the stratified
-evaluation of the saved final policies (``evaluate_strata`` with the keys of the run's last
-evaluation, so the penalties are summary.json's); the environment steps until a run first reaches
-the task's threshold (the spec's ``[thresholds]``, else ``default_threshold``); wall time,
-episodes and environment steps per run; and the ranking (``ranking``): the methods within 2 s.e.
-of the best, on the expected penalty and on CVaR.
+``offer benchmark DIR... --out OUT`` reads finished ``offer sweep`` cells
+(``benchmarks/rare-events.toml``, say) and writes ``report.md``, one figure per task and the
+tables it is made from (``benchmark_tables``: ``runs.csv``, every run's final values,
+``curves.csv`` and ``benchmark.json``). A DIR is a sweep's directory or an earlier report's;
+several of one spec make one report of all their cells (``gather``). A method is an ``algos``
+entry of the spec (``offer``, ``offer+robust``, ...), ``+pgpe`` added for a cell under that
+learner (a line style and marker of its own in the figures); its runs are those of every seed's
+cell. Per task and method: the final expected penalty under p and per stratum, CVaR_0.1, both
+from the stratified evaluation of the saved final policies (``evaluate_strata`` with the keys of
+the run's last evaluation, so the penalties are summary.json's); the environment steps until a
+run first reaches the task's threshold (the spec's ``[thresholds]``, else
+``default_threshold``); wall time, episodes and environment steps per run; and the ranking
+(``ranking``): the methods within 2 s.e. of the best, on the expected penalty and on CVaR.
 """
 
 from __future__ import annotations
