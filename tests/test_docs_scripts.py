@@ -289,7 +289,7 @@ def test_the_wind_pages_significance_table_is_the_scripts_output_on_the_benchmar
     script = DOCS / "example-cartpole-wind" / "significance.py"
     printed = run_script(script, str(DOCS / "benchmark" / "runs.csv")).splitlines()
     rows = [line for line in printed if line.startswith("| ") and "---" not in line][1:]
-    assert len(rows) == 7 and printed[0] == "P(|w| > 2) = 0.0455"
+    assert len(rows) == 21 and printed[0] == "P(|w| > 2) = 0.0455"
     for row in rows:
         shown = row.replace("|w|", "\\|w\\|")
         assert shown in page, row
