@@ -235,8 +235,7 @@ def test_curves_csv_keeps_every_value_exact(values, widen):
     assert kind == ("float32" if np.all((x.astype(np.float32) == x) | np.isnan(x)) else "float64")
     back = _read_floats(text, kind)
     np.testing.assert_array_equal(back, x)
-    number = ~np.isnan(x)  # a nan's sign bit is no part of its value (hypothesis draws -nan)
-    assert np.array_equal(np.signbit(back[number]), np.signbit(x[number]))
+    assert np.array_equal(np.signbit(back), np.signbit(x))
 
 
 def _source(seed: int, runs: int = 2, eval_episodes: int | None = None, spec_runs: int = 2):

@@ -102,8 +102,13 @@ def _floats(values: Iterable[float]) -> tuple[str, str]:
     is a float32 (a record's curves are), else Python's float64 ``repr``; both read back exact."""
     values = [float(v) for v in values]
     if all(math.isnan(v) or float(np.float32(v)) == v for v in values):
-        return " ".join(str(np.float32(v)) for v in values), "float32"
-    return " ".join(map(repr, values)), "float64"
+        return " ".join(_nan(v) or str(np.float32(v)) for v in values), "float32"
+    return " ".join(_nan(v) or repr(v) for v in values), "float64"
+
+
+def _nan(v: float) -> str:
+    """A nan's spelling with its sign ('-nan' reads back with the sign bit set), else ''."""
+    return ("-nan" if math.copysign(1.0, v) < 0 else "nan") if math.isnan(v) else ""
 
 
 def _read_floats(text: str, kind: str) -> np.ndarray:
