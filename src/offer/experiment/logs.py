@@ -8,6 +8,7 @@ import contextlib
 import io
 import logging
 import sys
+import threading
 from collections.abc import Iterator
 from pathlib import Path
 from typing import IO
@@ -63,31 +64,39 @@ def logs_to(out: Path) -> Iterator[None]:
 class _WithoutClosedLoop(io.TextIOBase):
     """stderr, less the tracebacks ending in 'Event loop is closed' that tensorstore's callbacks
     print when they complete after orbax gave up on a failed write (they come later, from its
-    threads, so no redirection around the write can catch them all)."""
+    threads, so no redirection around the write can catch them all). Each thread's text is
+    taken line by line on its own, so a traceback that one thread prints while another writes
+    (offer's one-line error) is still recognised whole."""
 
     END = "RuntimeError: Event loop is closed"
 
     def __init__(self, stream: IO[str]) -> None:
-        self.stream, self.held, self.partial = stream, [], ""
+        self.stream, self.lock = stream, threading.Lock()
+        self.held: dict[int, list[str]] = {}
+        self.partial: dict[int, str] = {}
 
     def write(self, text: str) -> int:
-        *lines, self.partial = (self.partial + text).split("\n")
-        for line in lines:
-            if self.held or line.startswith("Traceback (most recent call last):"):
-                self.held.append(line)
-                if not line.startswith(" ") and len(self.held) > 1:
-                    if line.strip() != self.END:
-                        self.stream.write("\n".join(self.held) + "\n")
-                    self.held = []
-            else:
-                self.stream.write(line + "\n")
+        with self.lock:
+            thread = threading.get_ident()
+            *lines, self.partial[thread] = (self.partial.get(thread, "") + text).split("\n")
+            held = self.held.setdefault(thread, [])
+            for line in lines:
+                if held or line.startswith("Traceback (most recent call last):"):
+                    held.append(line)
+                    if not line.startswith(" ") and len(held) > 1:
+                        if line.strip() != self.END:
+                            self.stream.write("\n".join(held) + "\n")
+                        held.clear()
+                else:
+                    self.stream.write(line + "\n")
         return len(text)
 
     def flush(self) -> None:
-        if self.partial and not self.held:
-            self.stream.write(self.partial)
-            self.partial = ""
-        self.stream.flush()
+        with self.lock:
+            thread = threading.get_ident()
+            if self.partial.get(thread) and not self.held.get(thread):
+                self.stream.write(self.partial.pop(thread))
+            self.stream.flush()
 
 
 @contextlib.contextmanager
