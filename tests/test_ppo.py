@@ -344,6 +344,7 @@ def test_every_sampler_trains_with_ppo(algo):
     assert np.all(np.asarray(curves.final_state.env_steps) == 6 * 10)
 
 
+@pytest.mark.slow
 def test_ppo_runs_bit_for_bit_again_and_with_the_trust_region():
     task = reach_task()
     config = PPO.replace(algo="offer", episodes=4, eval_every=2)

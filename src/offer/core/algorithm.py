@@ -3,18 +3,17 @@
 Every algorithm draws z from its proposal, rolls out the policy and takes the primary step of
 Alg. 4 on the weighted gradient; what differs is said by an ``Algorithm``: where psi starts, how
 z is drawn, the episodes' weights, and the proposal's own step. The algorithms themselves live
-in ``offer.algos`` (one module each), which registers them here; the core never imports them,
-but loads the built-in ones by module name on the first lookup (as entry points are loaded),
-so that the table is full however ``offer`` was imported.
+in ``offer.algos`` (one module each), which registers them in this module's ``Registry``.
 """
 
 from __future__ import annotations
 
-import importlib
 from typing import Any, Protocol
 
 import jax
 import optax
+
+from offer.core.registry import Registry
 
 
 class Algorithm(Protocol):
@@ -59,33 +58,12 @@ class Algorithm(Protocol):
         ...
 
 
-_ALGORITHMS: dict[str, Algorithm] = {}
-BUILTIN = ("offer.algos",)  # the package whose import registers the built-in algorithms
-
-
-def register(algorithm: Algorithm) -> Algorithm:
-    """Add an algorithm to the table under its name (``Config.algo`` selects it)."""
-    _ALGORITHMS[algorithm.name] = algorithm
-    return algorithm
-
-
-def _table() -> dict[str, Algorithm]:
-    """The registered algorithms, the built-in ones loaded first."""
-    for module in BUILTIN:
-        importlib.import_module(module)
-    return _ALGORITHMS
-
-
-def algorithms() -> tuple[str, ...]:
-    """The names of the registered algorithms, in the order of registration."""
-    return tuple(_table())
+ALGORITHMS: Registry[Algorithm] = Registry("offer.algos")
+register = ALGORITHMS.register  # ``Config.algo`` selects an algorithm by its name
+algorithms = ALGORITHMS.names
+get_algorithm = ALGORITHMS.get
 
 
 def with_algorithm(config: Any, name: str) -> Any:
     """``config`` for the algorithm ``name``: its ``defaults`` applied, then ``algo``."""
-    return config.replace(**{**_table()[name].defaults, "algo": name})
-
-
-def get_algorithm(name: str) -> Algorithm:
-    """The registered algorithm called ``name`` (``Config.validated`` has checked it exists)."""
-    return _table()[name]
+    return config.replace(**{**get_algorithm(name).defaults, "algo": name})

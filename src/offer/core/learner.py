@@ -4,14 +4,13 @@ Two axes are kept apart (docs/design.md s.12): the *sampler* (``core/algorithm.p
 comes from and each episode's weight) and the *learner* (this module's ``Learner``: which
 parameters each episode follows, and the step from the episodes and their weights). A learner
 never looks at how z was drawn, only at the weights, so every sampler works with every learner.
-The learners themselves live in ``offer.learners`` (one module each), registered here and loaded
-by module name on the first lookup, as the algorithms are.
+The learners themselves live in ``offer.learners`` (one module each), registered in this module's
+``Registry`` as the algorithms are in theirs.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import importlib
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 from typing import Any, NamedTuple, Protocol
@@ -19,6 +18,7 @@ from typing import Any, NamedTuple, Protocol
 import jax
 import jax.numpy as jnp
 
+from offer.core.registry import Registry
 from offer.policies import Params, Policy
 
 
@@ -80,31 +80,10 @@ def squared_norms(trees: Params) -> jax.Array:
     return sum(jnp.sum(x**2, axis=tuple(range(1, x.ndim))) for x in leaves)
 
 
-_LEARNERS: dict[str, Learner] = {}
-BUILTIN = ("offer.learners",)  # the package whose import registers the built-in learners
-
-
-def register(learner: Learner) -> Learner:
-    """Add a learner to the table under its name (``Config.learner`` selects it)."""
-    _LEARNERS[learner.name] = learner
-    return learner
-
-
-def _table() -> dict[str, Learner]:
-    """The registered learners, the built-in ones loaded first."""
-    for module in BUILTIN:
-        importlib.import_module(module)
-    return _LEARNERS
-
-
-def learners() -> tuple[str, ...]:
-    """The names of the registered learners, in the order of registration."""
-    return tuple(_table())
-
-
-def get_learner(name: str) -> Learner:
-    """The registered learner called ``name`` (``Config.validated`` has checked it exists)."""
-    return _table()[name]
+LEARNERS: Registry[Learner] = Registry("offer.learners")
+register = LEARNERS.register  # ``Config.learner`` selects a learner by its name
+learners = LEARNERS.names
+get_learner = LEARNERS.get
 
 
 def trained_task(task: Any, learner: str) -> Any:
