@@ -6,6 +6,8 @@ from __future__ import annotations
 import io
 import threading
 
+import pytest
+
 from offer.experiment.logs import _WithoutClosedLoop
 
 CLOSED = [
@@ -64,3 +66,16 @@ def test_text_in_pieces_from_one_thread_passes_unchanged():
         stream.write(piece)
     stream.flush()
     assert sink.getvalue() == "offer: warning: a\nsecond line"
+
+
+@pytest.mark.parametrize("start", [3, 5], ids=["from-its-code-lines", "its-last-line-alone"])
+def test_the_tail_of_a_closed_loop_traceback_from_another_thread_is_dropped(start):
+    """A traceback whose head went to the log (stderr redirected while orbax wrote) and whose
+    tail comes after the failure: the tail is dropped too; the main thread's text passes."""
+    sink = io.StringIO()
+    stream = _WithoutClosedLoop(sink)
+    thread = threading.Thread(target=lambda: stream.write("\n".join(CLOSED[start:]) + "\n"))
+    thread.start()
+    thread.join()
+    stream.write("  an indented line of offer's own\n" + CLOSED[-1] + "\n")
+    assert sink.getvalue() == "  an indented line of offer's own\n" + CLOSED[-1] + "\n"

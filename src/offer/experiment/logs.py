@@ -66,8 +66,10 @@ class _WithoutClosedLoop(io.TextIOBase):
     print when they complete after orbax gave up on a failed write (they come later, from its
     threads, so no redirection around the write can catch them all). Each thread's text is
     taken line by line on its own, so a traceback that one thread prints while another writes
-    (offer's one-line error) is still recognised whole."""
+    (offer's one-line error) is still recognised whole; from any thread but the main one, an
+    indented line also opens a traceback (its head went to the log before the failure)."""
 
+    HEAD = "Traceback (most recent call last):"
     END = "RuntimeError: Event loop is closed"
 
     def __init__(self, stream: IO[str]) -> None:
@@ -77,17 +79,20 @@ class _WithoutClosedLoop(io.TextIOBase):
 
     def write(self, text: str) -> int:
         with self.lock:
-            thread = threading.get_ident()
+            thread, main = (
+                threading.get_ident(),
+                threading.current_thread() is threading.main_thread(),
+            )
             *lines, self.partial[thread] = (self.partial.get(thread, "") + text).split("\n")
             held = self.held.setdefault(thread, [])
             for line in lines:
-                if held or line.startswith("Traceback (most recent call last):"):
+                if held or line.startswith(self.HEAD) or (not main and line.startswith(" ")):
                     held.append(line)
                     if not line.startswith(" ") and len(held) > 1:
                         if line.strip() != self.END:
                             self.stream.write("\n".join(held) + "\n")
                         held.clear()
-                else:
+                elif main or line.strip() != self.END:
                     self.stream.write(line + "\n")
         return len(text)
 
