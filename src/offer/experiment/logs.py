@@ -66,40 +66,59 @@ class _WithoutClosedLoop(io.TextIOBase):
     print when they complete after orbax gave up on a failed write (they come later, from its
     threads, so no redirection around the write can catch them all). Each thread's text is
     taken line by line on its own, so a traceback that one thread prints while another writes
-    (offer's one-line error) is still recognised whole; from any thread but the main one, an
-    indented line also opens a traceback (its head went to the log before the failure)."""
+    (offer's one-line error) is still recognised whole; from any thread but the main one, the
+    closed loop's own frames also open one (its head went to the log before the failure)."""
 
     HEAD = "Traceback (most recent call last):"
     END = "RuntimeError: Event loop is closed"
+    FRAMES = ("self._check_closed()", "raise RuntimeError('Event loop is closed')")
 
     def __init__(self, stream: IO[str]) -> None:
-        self.stream, self.lock = stream, threading.Lock()
+        self.stream, self.lock = stream, threading.RLock()  # a signal handler may write too
         self.held: dict[int, list[str]] = {}
         self.partial: dict[int, str] = {}
 
+    def _closed_loop(self, line: str) -> bool:
+        """Whether ``line`` is one of the closed loop's frames (or its last line)."""
+        text = line.strip()
+        return text in (*self.FRAMES, self.END) or (
+            text.startswith('File "') and 'asyncio/base_events.py"' in text
+        )
+
+    def _take(self, line: str, held: list[str], main: bool) -> None:
+        """One whole line of one thread's text: held while it is part of a traceback, written
+        out with it when the traceback ends otherwise than in the closed loop."""
+        opens = line.startswith(self.HEAD) or (not held and not main and self._closed_loop(line))
+        if not (opens or held):
+            self.stream.write(line + "\n")
+            return
+        if opens and held:  # a new traceback: the one before it ends here, as it is
+            self.stream.write("\n".join(held) + "\n")
+            held.clear()
+        held.append(line)
+        if not line.startswith((" ", self.HEAD)):
+            if line.strip() != self.END:
+                self.stream.write("\n".join(held) + "\n")
+            held.clear()
+
     def write(self, text: str) -> int:
         with self.lock:
-            thread, main = (
-                threading.get_ident(),
-                threading.current_thread() is threading.main_thread(),
-            )
-            *lines, self.partial[thread] = (self.partial.get(thread, "") + text).split("\n")
-            held = self.held.setdefault(thread, [])
+            thread = threading.get_ident()
+            main = threading.current_thread() is threading.main_thread()
+            *lines, partial = (self.partial.pop(thread, "") + text).split("\n")
+            held = self.held.pop(thread, [])
             for line in lines:
-                if held or line.startswith(self.HEAD) or (not main and line.startswith(" ")):
-                    held.append(line)
-                    if not line.startswith(" ") and len(held) > 1:
-                        if line.strip() != self.END:
-                            self.stream.write("\n".join(held) + "\n")
-                        held.clear()
-                elif main or line.strip() != self.END:
-                    self.stream.write(line + "\n")
+                self._take(line, held, main)
+            if held:
+                self.held[thread] = held
+            if partial:
+                self.partial[thread] = partial
         return len(text)
 
     def flush(self) -> None:
         with self.lock:
             thread = threading.get_ident()
-            if self.partial.get(thread) and not self.held.get(thread):
+            if thread not in self.held and thread in self.partial:
                 self.stream.write(self.partial.pop(thread))
             self.stream.flush()
 
