@@ -430,6 +430,7 @@ def test_a_gymnasium_task_trains_with_ppo():
     assert np.all(np.abs(theta).sum(axis=(1, 2)) > 0)  # moved from 0
 
 
+@pytest.mark.slow
 def test_a_saved_ppo_policy_flies_the_exported_environment(tmp_path):
     """``load_policy`` on a PPO run and ``to_gymnasium`` on its task: the policy, with its
     learned std, acts in the Gymnasium env until the episode ends, every action finite."""

@@ -17,6 +17,7 @@ def short_task():
     return dataclasses.replace(task, env=MountainCar(MountainCarParams(max_steps=100)))
 
 
+@pytest.mark.slow  # the regression cases (default suite) guard the same: stored numbers per run
 def test_same_seed_same_curves_different_seed_different(short_task):
     a = offer.train(short_task, SMALL, runs=3, seed=7)
     b = offer.train(short_task, SMALL, runs=3, seed=7)
