@@ -44,9 +44,10 @@ def test_the_benchmark_spec_parses_with_equal_episode_budgets(monkeypatch):
     assert spec.budget == "episodes" and set(spec.thresholds) == set(spec.tasks)
     # each task: the six, then OFFER robust, each under the paper's learner, PGPE and PPO
     assert len(spec.cells()) == 6 * len(spec.tasks)
+    budgets = {task: load_task(task).defaults.episodes for task in spec.tasks}
     for cell in spec.cells():
         configs = cell_configs(spec, cell)
-        default = load_task(cell.task).defaults.episodes
+        default = budgets[cell.task]
         assert {c.episodes * episodes_per_iteration(c) for c in configs} == {default}, cell.name
         assert {c.eval_every * episodes_per_iteration(c) for c in configs} == {500}, cell.name
         robust = cell.params.get("preset") == "robust"
@@ -72,6 +73,29 @@ def test_the_ppo_tasks_spec_pairs_each_task_s_learners_at_equal_episodes(monkeyp
         assert {c.learner for c in configs} == {learner}, cell.name
         assert {c.episodes * episodes_per_iteration(c) for c in configs} == {10_000}, cell.name
         assert {episodes_per_iteration(c) for c in configs} == {50 if learner == "ppo" else 1}
+
+
+def test_the_ppo_cartpole_levers_spec_varies_the_step_and_the_discount_alone(monkeypatch):
+    """benchmarks/ppo-cartpole-levers.toml (docs/ppo/README.md): offer and pg under PPO on both
+    cartpoles at their 10,000 episodes, four steps at gamma = 1 and two at 0.99, seed 1."""
+    monkeypatch.chdir(ROOT)
+    spec = load_spec(ROOT / "benchmarks" / "ppo-cartpole-levers.toml")
+    assert spec.algos == ("offer", "pg") and spec.seeds == (1,) and len(spec.tasks) == 2
+    points = set()
+    for cell in spec.cells():
+        configs = cell_configs(spec, cell)
+        assert {c.learner for c in configs} == {"ppo"}, cell.name
+        assert {c.episodes * episodes_per_iteration(c) for c in configs} == {10_000}, cell.name
+        (point,) = {(c.adam_lr, c.gamma) for c in configs}
+        points.add(point)
+    assert points == {
+        (3e-4, 1.0),
+        (3e-3, 1.0),
+        (1e-2, 1.0),
+        (3e-2, 1.0),
+        (3e-3, 0.99),
+        (3e-2, 0.99),
+    }
 
 
 def test_the_ranking_rule_on_paired_runs_in_closed_form():
