@@ -10,6 +10,8 @@ from typing import Generic, Protocol, TypeVar
 
 
 class Named(Protocol):
+    """What a registry holds: anything with a ``name`` (an ``Algorithm``, a ``Learner``)."""
+
     name: str
 
 
