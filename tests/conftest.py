@@ -19,8 +19,15 @@ os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_ENTRY_SIZE_BYTES", "0")
 
 import jax  # noqa: E402
 import pytest  # noqa: E402
+from hypothesis import settings  # noqa: E402
 
 import offer  # noqa: E402
+
+# under CI (CI=true) every property test draws the same examples on every run, so that only a
+# change can turn CI red; elsewhere they draw fresh ones, and pytest -m full runs the whole fuzz
+# with fresh draws (docs/testing.md)
+settings.register_profile("ci", derandomize=True)
+settings.load_profile("ci" if os.environ.get("CI", "").lower() == "true" else "default")
 
 
 @pytest.fixture(scope="session")

@@ -161,28 +161,35 @@ def _toml(table: dict, prefix: str = "") -> str:
 TINY_TASKS = ["mountain-car-unaliased", "robot-arm"]
 
 
-@pytest.mark.slow
-def test_the_benchmark_runs_end_to_end_at_a_tiny_budget(tmp_path, capsys):
+@pytest.mark.parametrize(
+    "tasks",
+    [  # the slow suite: one task's sections (72 trainings cost ten minutes); -m full: two
+        pytest.param(TINY_TASKS[1:], marks=pytest.mark.slow, id="one-task"),
+        pytest.param(TINY_TASKS, marks=pytest.mark.full, id="two-tasks"),
+    ],
+)
+def test_the_benchmark_runs_end_to_end_at_a_tiny_budget(tmp_path, capsys, tasks):
     spec = tomllib.loads(SPEC.read_text())
-    spec["tasks"], spec["runs"] = TINY_TASKS, 2
+    spec["tasks"], spec["runs"] = tasks, 2
     spec["config"] = {"episodes": 40, "eval_every": 20, "eval_episodes": 2}
     assert spec["cells"] == [{"learner": "pgpe"}, {"learner": "ppo"}]
     # 10 draws per iteration (EPOpt keeps 1 in 10): 20 episodes under PGPE, 10 under PPO
     spec["cells"] = [{"learner": lr, "batch_size": 10} for lr in ("pgpe", "ppo")]
-    spec["thresholds"] = {t: v for t, v in spec["thresholds"].items() if t in TINY_TASKS}
+    spec["thresholds"] = {t: v for t, v in spec["thresholds"].items() if t in tasks}
     path = tmp_path / "tiny.toml"
     path.write_text(_toml(spec))
     # in two parts, as across sessions: the learners' cells, then the paper's in another sweep
     part, out, report_dir = tmp_path / "part", tmp_path / "sweep", tmp_path / "report"
     assert main(["sweep", str(path), "--out", str(part), "--cells", "*learner=p*"]) == 0
-    paper = [f"{t}--{p}seed=0" for t in TINY_TASKS for p in ("", "preset=robust--")]
+    paper = [f"{t}--{p}seed=0" for t in tasks for p in ("", "preset=robust--")]
     assert main(["sweep", str(path), "--out", str(out), "--cells", *paper]) == 0
     assert main(["benchmark", str(part), "--out", str(tmp_path / "tables")]) == 0
-    assert "4 cell(s) not done, left out" in (tmp_path / "tables" / "report.md").read_text()
+    left_out = f"{2 * len(tasks)} cell(s) not done, left out"  # the paper's cells, robust too
+    assert left_out in (tmp_path / "tables" / "report.md").read_text()
     assert main(["benchmark", str(tmp_path / "tables"), str(out), "--out", str(report_dir)]) == 0
     methods = spec["algos"] + [f"{a}+{lr}" for lr in ("pgpe", "ppo") for a in spec["algos"]]
     # equal budgets, from the results: episodes per run = iterations x batch_size, per task
-    for task in TINY_TASKS:
+    for task in tasks:
         per_run = {}
         for cell in [*out.glob(f"{task}--*"), *part.glob(f"{task}--*")]:
             for c in json.loads((cell / "config.json").read_text())["configs"]:
@@ -195,7 +202,7 @@ def test_the_benchmark_runs_end_to_end_at_a_tiny_budget(tmp_path, capsys):
     assert "| task | best: expected penalty | within 2 s.e. | best: CVaR_0.1 |" in text
     assert "| best at equal env steps | within 2 s.e. |" in text
     assert "A reduced budget" in text and "Equal budgets" in text
-    for task in TINY_TASKS:
+    for task in tasks:
         assert f"## {task}" in text and (report_dir / f"{task}.png").stat().st_size > 10_000
         section = text.split(f"## {task}")[1].split("\n## ")[0]
         for method in methods:
@@ -206,7 +213,7 @@ def test_the_benchmark_runs_end_to_end_at_a_tiny_budget(tmp_path, capsys):
     assert "Threshold: an evaluated penalty of 20 or less (the spec's [thresholds])" in text
     with open(report_dir / "runs.csv") as f:
         rows = list(csv.DictReader(f))
-    assert len(rows) == len(TINY_TASKS) * len(methods) * 2
+    assert len(rows) == len(tasks) * len(methods) * 2
     # the final penalties are the runs' own last evaluations: summary.json's means
     summary = json.loads((out / "robot-arm--seed=0" / "summary.json").read_text())
     for algo, s in summary.items():
@@ -230,7 +237,8 @@ def test_the_benchmark_runs_end_to_end_at_a_tiny_budget(tmp_path, capsys):
     # a cell in two sources is too
     assert main(["benchmark", str(out), "--out", str(report_dir)]) == 2
     assert (
-        "holds a benchmark with 8 cell(s) that none of the sources has" in capsys.readouterr().err
+        f"holds a benchmark with {4 * len(tasks)} cell(s) that none of the sources has"
+        in capsys.readouterr().err
     )
     assert main(["benchmark", str(report_dir), str(out), "--out", str(tmp_path / "x")]) == 2
     assert "is done in both" in capsys.readouterr().err

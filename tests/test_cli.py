@@ -127,8 +127,23 @@ def test_config_json_is_fully_resolved(tmp_path):
     assert config["task"] == "mountain-car-aliased"
 
 
-@pytest.mark.slow
-def test_reproduce_quick_writes_every_file_of_the_report(tmp_path, capsys):
+@pytest.mark.parametrize(
+    "budget",
+    [  # the slow suite: every panel at a tiny budget (the files and tables do not depend on
+        # it); -m full: --quick's own budget (4 runs x 500 episodes, six minutes)
+        pytest.param(
+            {"runs": 2, "episodes": 20, "eval_every": 10, "eval_episodes": 2},
+            marks=pytest.mark.slow,
+            id="tiny",
+        ),
+        pytest.param(None, marks=pytest.mark.full, id="quick"),
+    ],
+)
+def test_reproduce_quick_writes_every_file_of_the_report(tmp_path, capsys, monkeypatch, budget):
+    from offer.studies import reproduce as study
+
+    if budget is not None:
+        monkeypatch.setattr(study, "QUICK", budget)
     out = tmp_path / "report"
     assert main(["reproduce", "--quick", "--out", str(out)]) == 0
     report = (out / "report.md").read_text()

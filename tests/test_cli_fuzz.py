@@ -5,6 +5,10 @@ huge values and unknown keys.
 Every call exits 0 or 2, never prints a traceback, and never changes an existing results
 directory unless ``--force`` (or ``--resume``, which continues that same run) was given. How
 many calls trained (exit 0) and how many were refused (exit 2) is printed at the end.
+
+Two tiers: the slow suite (CI) runs a fixed sample (hypothesis derandomised: the same calls on
+every run, so nothing but a change turns it red), ``pytest -m full`` the whole 540 calls with
+fresh random draws (docs/testing.md).
 """
 
 import collections
@@ -22,8 +26,6 @@ from hypothesis import HealthCheck, given, settings  # noqa: E402
 from hypothesis import strategies as st  # noqa: E402
 
 from offer.cli import main  # noqa: E402
-
-pytestmark = pytest.mark.slow  # long-running: CI runs it with -m slow
 
 ROOT = Path(__file__).parent.parent
 SMALL = ["--runs", "1", "--episodes", "4", "--eval-every", "2", "--eval-episodes", "1"]
@@ -130,10 +132,23 @@ def check(argv: list[str], existing: Path, before: dict[str, bytes], label: str 
         assert not changed, (argv, changed)
 
 
-def fuzz(existing: Path, tmp_path: Path, examples: int) -> None:
+SAMPLE = {"derandomize": True}  # the slow suite's fixed sample
+WHOLE = {"derandomize": False}  # pytest -m full: fresh draws
+TIERS = {"sample": (pytest.mark.slow, SAMPLE), "whole": (pytest.mark.full, WHOLE)}
+
+
+def tiers(sample: int, whole: int) -> list:
+    """The tiers' parameters: (examples, hypothesis settings) under the slow and full marks."""
+    counts = {"sample": sample, "whole": whole}
+    return [
+        pytest.param(counts[name], how, marks=mark, id=name) for name, (mark, how) in TIERS.items()
+    ]
+
+
+def fuzz(existing: Path, tmp_path: Path, examples: int, how: dict) -> None:
     fresh = tmp_path / "fresh"
 
-    @settings(max_examples=examples, deadline=None, suppress_health_check=list(HealthCheck))
+    @settings(max_examples=examples, deadline=None, suppress_health_check=list(HealthCheck), **how)
     @given(command(existing, fresh))
     def body(argv):
         shutil.rmtree(fresh, ignore_errors=True)
@@ -142,13 +157,9 @@ def fuzz(existing: Path, tmp_path: Path, examples: int) -> None:
     body()
 
 
-def test_the_command_line_never_crashes(existing, tmp_path):
-    fuzz(existing, tmp_path, examples=60)
-
-
-@pytest.mark.slow
-def test_the_command_line_never_crashes_many(existing, tmp_path):
-    fuzz(existing, tmp_path, examples=400)
+@pytest.mark.parametrize(("examples", "how"), tiers(sample=40, whole=460))
+def test_the_command_line_never_crashes(existing, tmp_path, examples, how):
+    fuzz(existing, tmp_path, examples, how)
 
 
 # --- offer run --config RECORD.toml: every field of a record, good, of a wrong type, huge ---
@@ -293,13 +304,14 @@ def toml_record(draw) -> str:
     return "".join(f"{json.dumps(k)} = {toml_value(v)}\n" for k, v in record.items())
 
 
-def test_toml_records_never_crash(tmp_path):
+@pytest.mark.parametrize(("examples", "how"), tiers(sample=40, whole=80))
+def test_toml_records_never_crash(tmp_path, examples, how):
     """``offer run --config RECORD.toml`` with the few episodes of the flags: exit 0 (trained)
     or 2 (one line naming the problem), never a traceback."""
     fresh, record = tmp_path / "fresh", tmp_path / "record.toml"
     flags = ["--episodes", "3", "--eval-episodes", "1", "--out", str(fresh)]
 
-    @settings(max_examples=80, deadline=None, suppress_health_check=list(HealthCheck))
+    @settings(max_examples=examples, deadline=None, suppress_health_check=list(HealthCheck), **how)
     @given(toml_record())
     def body(text):
         shutil.rmtree(fresh, ignore_errors=True)

@@ -62,10 +62,12 @@ def _float64(tree):
     )
 
 
+# one case in the default suite, the rest in the slow suite
+# (issue 41: the default suite's four minutes)
 @pytest.mark.parametrize(
     "name",
     [
-        pytest.param(n, marks=pytest.mark.slow) if n in ("discrete", "gaussian") else n
+        pytest.param(n, marks=pytest.mark.slow) if n != "gaussian-learned-std" else n
         for n in POLICIES
     ],
 )
@@ -109,7 +111,11 @@ def test_running_statistics_are_not_learned():
         assert any(np.any(np.asarray(x) != 0) for x in jax.tree.leaves(tree["net"]))
 
 
-@pytest.mark.parametrize("name", ["discrete", "gaussian-learned-std"])
+# one case in the default suite, the rest in the slow suite
+# (issue 41: the default suite's four minutes)
+@pytest.mark.parametrize(
+    "name", ["discrete", pytest.param("gaussian-learned-std", marks=pytest.mark.slow)]
+)
 def test_finite_differences_of_log_pi(name):
     policy = POLICIES[name]
     with jax.enable_x64(True):

@@ -1,8 +1,13 @@
-"""Learning with a neural policy (slow): an MLP (64, 64) on raw observations, 16 runs.
+"""Learning with a neural policy (slow): an MLP (64, 64) on raw observations, 8 runs.
 
 On the unaliased mountain car OFFER's combined penalty must be below PG's beyond 2 s.e. (of the
 difference of two independent means) with both primary optimisers: the diagonal Newton step
 with the Fisher curvature and Adam. The seed is fixed; the threshold is the issue's.
+
+The power kept at 8 runs (16 before issue 41): docs/policies.md's 48-run means and spreads
+(Newton: OFFER 2,290, s.d. 2,290; PG 7,117, s.d. 970; Adam: 1,226, s.d. 42; 5,697, s.d. 2,080)
+put the expected difference at 5.5 and 6.1 of its standard errors at 8 runs, against the 2
+asked: a run of the code as it is fails it rarely, a sampler that stopped helping always.
 """
 
 import numpy as np
@@ -12,7 +17,7 @@ import offer
 from offer.tasks.mlp import with_mlp
 
 pytestmark = pytest.mark.slow
-RUNS = 16
+RUNS = 8
 
 
 def final_penalties(task, **changes):

@@ -94,13 +94,16 @@ def first_steps(algo: str, runs: int, **changes) -> tuple[np.ndarray, np.ndarray
     return g.reshape(runs, -1), expected_gradient(np.asarray(states.theta[0])).reshape(-1)
 
 
+# one case in the default suite, the rest in the slow suite
+# (issue 41: the default suite's four minutes)
 @pytest.mark.parametrize(
     ("algo", "changes", "unbiased"),
     [
         pytest.param("pg", {}, True, marks=pytest.mark.slow),
         pytest.param("fixed-is", {"fixed_q": FAR}, True, marks=pytest.mark.slow),
         ("offer", {}, True),
-        ("oversample", {"fixed_q": FAR}, False),  # q without the weights: power
+        # q without the weights: power
+        pytest.param("oversample", {"fixed_q": FAR}, False, marks=pytest.mark.slow),
     ],
 )
 def test_the_training_step_is_unbiased_for_the_gradient_under_p(algo, changes, unbiased):

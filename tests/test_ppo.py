@@ -80,7 +80,9 @@ def dense(idx, val):
     return x
 
 
-@pytest.mark.parametrize("kind", ["softmax", "gaussian"])
+# one case in the default suite, the rest in the slow suite
+# (issue 41: the default suite's four minutes)
+@pytest.mark.parametrize("kind", [pytest.param("softmax", marks=pytest.mark.slow), "gaussian"])
 def test_at_theta_old_the_surrogate_gradient_is_the_is_weighted_policy_gradient(kind):
     """-d/dtheta of the clipped surrogate at theta = theta_old equals (1/T) sum_j w_j sum_t
     grad log pi(a_jt|s_jt) A_jt with grad log pi in closed form: a softmax's x (1[a] - pi), a
@@ -278,12 +280,15 @@ def first_gradients(algo: str, runs: int, **changes) -> tuple[np.ndarray, np.nda
     return np.asarray(g, np.float64).reshape(runs, -1), expected_gradient(mean0).reshape(-1)
 
 
+# one case in the default suite, the rest in the slow suite
+# (issue 41: the default suite's four minutes)
 @pytest.mark.parametrize(
     ("algo", "changes", "unbiased"),
     [
         ("offer", {}, True),
-        ("fixed-is", {"fixed_q": FAR}, True),
-        ("oversample", {"fixed_q": FAR}, False),  # q without the weights: power
+        pytest.param("fixed-is", {"fixed_q": FAR}, True, marks=pytest.mark.slow),
+        # q without the weights: power
+        pytest.param("oversample", {"fixed_q": FAR}, False, marks=pytest.mark.slow),
     ],
 )
 def test_the_first_epoch_gradient_is_unbiased_for_the_gradient_under_p(algo, changes, unbiased):
@@ -399,7 +404,9 @@ def test_a_stopped_ppo_run_resumes_to_the_uninterrupted_one(tmp_path):
     )
 
 
-@pytest.mark.parametrize("kind", ["linear", "mlp"])
+# one case in the default suite, the rest in the slow suite
+# (issue 41: the default suite's four minutes)
+@pytest.mark.parametrize("kind", ["linear", pytest.param("mlp", marks=pytest.mark.slow)])
 def test_renewing_the_value_s_scale_keeps_its_values(kind):
     """V = scale * v(s): the rescaled parameters at the new scale give the same V everywhere,
     a network's (the output layer scaled) as a linear one's."""
@@ -451,7 +458,9 @@ def test_a_saved_ppo_policy_flies_the_exported_environment(tmp_path):
     assert steps >= 1 and np.isfinite(reward)
 
 
-@pytest.mark.parametrize("hidden", [(), (8,)])
+# one case in the default suite, the rest in the slow suite
+# (issue 41: the default suite's four minutes)
+@pytest.mark.parametrize("hidden", [(), pytest.param((8,), marks=pytest.mark.slow)])
 def test_fixed_feature_indices_give_the_gathered_losses_and_gradients(hidden):
     """Dense features (every state's indices 0..dim-1): the losses and their gradients with the
     feature map's ``fixed_indices`` as a constant equal those that gather at the steps' own."""

@@ -22,17 +22,27 @@ def _to_reference(traj, j):
     )
 
 
+# one case in the default suite, the rest in the slow suite
+# (issue 41: the default suite's four minutes)
 @pytest.mark.parametrize(
     "task_name,changes",
     [
         ("mountain-car-unaliased", {"algo": "offer"}),
-        ("mountain-car-aliased", {"algo": "offer", "batch_size": 2, "gamma": 0.99}),
+        pytest.param(
+            "mountain-car-aliased",
+            {"algo": "offer", "batch_size": 2, "gamma": 0.99},
+            marks=pytest.mark.slow,
+        ),
         pytest.param(  # the slow suite: three of the six cases (docs/testing.md)
             "mountain-car-aliased",
             {"algo": "pg", "alpha_schedule": "robbins-monro", "alpha_tau": 3.0},
             marks=pytest.mark.slow,
         ),
-        ("mountain-car-unaliased", {"algo": "offer", "critic": "ac", "batch_size": 2}),
+        pytest.param(
+            "mountain-car-unaliased",
+            {"algo": "offer", "critic": "ac", "batch_size": 2},
+            marks=pytest.mark.slow,
+        ),
         pytest.param(
             "mountain-car-unaliased", {"algo": "offer", "damping": 0.0}, marks=pytest.mark.slow
         ),

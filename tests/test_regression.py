@@ -40,10 +40,11 @@ TASKS = (
     "robot-arm",
     "robot-arm-continuous",
 )
-# in the default suite: offer on mountain car (unaliased) and both arms; pg's cases (the same
+# in the default suite: offer on mountain car (unaliased) and the robot arm; pg's cases (the same
 # loop with f = p fixed) and mountain car's other two feature sets (the same environment) in the
-# slow suite, which CI runs, so that the default suite fits its five minutes (docs/testing.md)
-DEFAULT = {"mountain-car-unaliased", "robot-arm", "robot-arm-continuous"}
+# slow suite, which CI runs, so that the default suite fits its five minutes (docs/testing.md);
+# the continuous arm's offer case in the slow suite too (issue 41: the default suite's four minutes)
+DEFAULT = {"mountain-car-unaliased", "robot-arm"}
 CASES = [
     (name, algo)
     if algo == "offer" and name in DEFAULT

@@ -99,8 +99,15 @@ def test_a_signal_saves_the_points_so_far_and_resume_finishes_the_run(
     assert same_params(out, uninterrupted)
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize(("algo", "after"), [("offer", 1), ("offer", 7), ("pg", 3)])
+@pytest.mark.parametrize(
+    ("algo", "after"),
+    [  # killed late in OFFER's run and inside PG's (after OFFER's finished) in the slow suite;
+        # its first checkpoint, a repetition of the late one, with -m full
+        pytest.param("offer", 1, marks=pytest.mark.full),
+        pytest.param("offer", 7, marks=pytest.mark.slow),
+        pytest.param("pg", 3, marks=pytest.mark.slow),
+    ],
+)
 def test_kill_9_then_resume_gives_the_uninterrupted_run_bit_for_bit(
     uninterrupted, tmp_path, algo, after
 ):

@@ -44,12 +44,14 @@ def plain_rollout_batch(keys, task, theta, z, owner=None):
     return jax.vmap(plain_rollout, (0, None, 0, 0))(keys, task, theta[owner], z)
 
 
+# one case in the default suite, the rest in the slow suite
+# (issue 41: the default suite's four minutes)
 @pytest.mark.parametrize(
     "task_name,goal",
     [
         ("mountain-car-unaliased", 0.5),
-        ("mountain-car-aliased", 0.5),
-        ("mountain-car-aliased", -0.35),
+        pytest.param("mountain-car-aliased", 0.5, marks=pytest.mark.slow),
+        pytest.param("mountain-car-aliased", -0.35, marks=pytest.mark.slow),
     ],
 )
 def test_rollout_batch_equals_plain_scan(task_name, goal):

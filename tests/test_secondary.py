@@ -41,7 +41,9 @@ def _run(key, init, ratio, learning_rate, steps, q_min=1e-3):
     return q
 
 
-@pytest.mark.parametrize("ratio", [1000.0, 100.0])
+# one case in the default suite, the rest in the slow suite
+# (issue 41: the default suite's four minutes)
+@pytest.mark.parametrize("ratio", [pytest.param(1000.0, marks=pytest.mark.slow), 100.0])
 def test_converges_to_trace_minimising_proposal(ratio):
     f_star = 0.01 * ratio / (0.01 * ratio + 0.99)
     # Robbins-Monro decay of Adam's step so that the iterates settle rather than hover
@@ -92,16 +94,19 @@ def _online_fstar(ev, psi, scale, key, episodes):
     return implied_proposal(ev, grad_norms_close(stats).log_mean)
 
 
+# one case in the default suite, the rest in the slow suite
+# (issue 41: the default suite's four minutes)
 @pytest.mark.parametrize(
     "ev, psi_flag, scale, reported",
     [
         # a flag, p = 0.01, reported as f*(rare); a categorical (0.9, 0.09, 0.01), every value
         (Product(rare=Bernoulli(0.01), wind=WIND), [0.0], [1.0, 100.0], slice(1, None)),
-        (
+        pytest.param(
             Product(kind=Categorical((0.9, 0.09, 0.01)), wind=WIND),
             [0.0, 0.0, 0.0],
             [1.0, 10.0, 100.0],
             slice(None),
+            marks=pytest.mark.slow,
         ),
     ],
 )
