@@ -1,8 +1,9 @@
-"""Learning with a neural policy (slow): an MLP (64, 64) on raw observations, 8 runs.
+"""Learning with a neural policy (slow, and full): an MLP (64, 64) on raw observations, 8 runs.
 
 On the unaliased mountain car OFFER's combined penalty must be below PG's beyond 2 s.e. (of the
 difference of two independent means) with both primary optimisers: the diagonal Newton step
-with the Fisher curvature and Adam. The seed is fixed; the threshold is the issue's.
+with the Fisher curvature (``pytest -m full``) and Adam (the slow suite, which CI runs). The
+seed is fixed; the threshold is the issue's.
 
 The power kept at 8 runs (16 before issue 41): docs/policies.md's 48-run means and spreads
 (Newton: OFFER 2,290, s.d. 2,290; PG 7,117, s.d. 970; Adam: 1,226, s.d. 42; 5,697, s.d. 2,080)
@@ -16,7 +17,6 @@ import pytest
 import offer
 from offer.tasks.mlp import with_mlp
 
-pytestmark = pytest.mark.slow
 RUNS = 8
 
 
@@ -28,7 +28,10 @@ def final_penalties(task, **changes):
     return out["offer"], out["pg"]
 
 
-@pytest.mark.parametrize("primary", ["newton", "adam"])
+@pytest.mark.parametrize(
+    "primary",  # the slow suite: Adam (3 minutes); -m full: the Newton step too (4 minutes)
+    [pytest.param("newton", marks=pytest.mark.full), pytest.param("adam", marks=pytest.mark.slow)],
+)
 def test_offer_beats_pg_with_a_network_on_mountain_car(primary):
     task = with_mlp(offer.make("mountain-car-unaliased"), hidden=(64, 64))
     j_offer, j_pg = final_penalties(task, primary=primary)
