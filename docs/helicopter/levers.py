@@ -38,7 +38,11 @@ ROWS = {  # name: (algo, config changes, policy)
     "offer-defensive-trust-residual-alpha-0.01": ("offer", {**BOTH, "alpha": 0.01}, "residual"),
     "pg-trust-residual-alpha-0.01": ("pg", {**BOUND, "alpha": 0.01}, "residual"),
 }
-POLICIES = {"linear": lambda t: t, "squashed": with_squashed, "residual": with_residual}
+POLICIES = {  # the residual's rows were measured at 32x32 (helicopter-gust's own is 64x64)
+    "linear": lambda t: t,
+    "squashed": with_squashed,
+    "residual": lambda t: with_residual(t, (32, 32)),
+}
 START = 2792  # the baseline controller's expected cost (docs/helicopter/README.md)
 
 

@@ -52,6 +52,21 @@ ROWS = {  # name: (algo, config changes)
     "pgpe-pg-residual-lr-0.0002": ("pg", {**PGPE, "adam_lr": 2e-4, "policy": "residual"}),
     "pgpe-offer-residual-lr-0.0002": ("offer", {**PGPE, "adam_lr": 2e-4, "policy": "residual"}),
 }
+SAMPLERS_OF_ROWS = {  # a row's sampler: (algo, its levers)
+    "pg": ("pg", {}),
+    "offer": ("offer", {}),
+    "offer-defensive-trust": ("offer", {"defensive": 0.1, "trust_ratio": 3.0}),
+    "fixed-is-0.5": ("fixed-is", {"fixed_q": "gust=0.5"}),
+}
+ROWS |= {  # the residual network's levers (issue 42): widths x sigma x sampler, Adam 2e-4
+    f"pgpe-{sampler}-residual-{w}-sigma-{sigma:g}": (
+        algo,
+        {**PGPE, "adam_lr": 2e-4, "pgpe_sigma": sigma, "policy": f"residual-{w}", **levers},
+    )
+    for w in (32, 64, 128)
+    for sigma in (0.0005, 0.001, 0.002)
+    for sampler, (algo, levers) in SAMPLERS_OF_ROWS.items()
+}
 PPO = {"learner": "ppo", "batch_size": 50}  # PureJaxRL's settings but the step (s.13)
 ROWS |= {
     "ppo-pg-lr-3e-06": ("pg", {**PPO, "adam_lr": 3e-6}),
@@ -63,7 +78,11 @@ ROWS |= {
     "ppo-pg-residual-lr-3e-06": ("pg", {**PPO, "adam_lr": 3e-6, "policy": "residual"}),
     "ppo-offer-residual-lr-3e-06": ("offer", {**PPO, "adam_lr": 3e-6, "policy": "residual"}),
 }
-POLICIES = {"linear": lambda t: t, "residual": with_residual}
+POLICIES = {  # "residual" is 32x32, as its rows were measured; "residual-W" is W x W
+    "linear": lambda t: t,
+    "residual": lambda t: with_residual(t, (32, 32)),
+    **{f"residual-{w}": lambda t, w=w: with_residual(t, (w, w)) for w in (32, 64, 128)},
+}
 START = 2792  # the baseline controller's expected cost (docs/helicopter/README.md)
 
 

@@ -49,6 +49,7 @@ def _configs(task: Task, args: argparse.Namespace, record: dict[str, Any]) -> li
     from offer.core.algorithm import algorithms, with_algorithm
     from offer.core.learner import with_learner
     from offer.core.primary import resolve_curvature
+    from offer.core.task import learner_defaults_of
     from offer.tasks.mlp import MLP_FIELDS
 
     recorded = {c["algo"]: c for c in record.get("configs", [])}
@@ -77,7 +78,7 @@ def _configs(task: Task, args: argparse.Namespace, record: dict[str, Any]) -> li
         config = base.replace(**changes, algo=algo)
         if config.learner != base.learner:  # the switch: the learner's defaults and budget,
             # --episodes and --eval-every counting episodes as the task's defaults do
-            config = with_learner(config, dict(assigned), task.learner_defaults)
+            config = with_learner(config, dict(assigned), learner_defaults_of(task))
         configs.append(config)
         if configs[-1].primary == "newton":  # does Newton's curvature fit the policy?
             resolve_curvature(configs[-1].curvature, task.policy)
@@ -112,7 +113,15 @@ def _with_policy_args(task: Task, args: argparse.Namespace, record: dict[str, An
     the record's policy (``--config``, ``--resume``). A task taken from the record keeps the
     recorded policy exactly (and must still have it); a task named on the command line takes
     only a recorded MLP's fields."""
-    from offer.tasks.mlp import MLP_FIELDS, mlp_fields, with_mlp, with_policy
+    from offer.core.task import TaskError
+    from offer.tasks.mlp import (
+        MLP_FIELDS,
+        RESIDUAL_FIELDS,
+        mlp_fields,
+        with_mlp,
+        with_policy,
+        with_residual,
+    )
 
     recorded = record.get("policy")
     fields = {
@@ -121,14 +130,30 @@ def _with_policy_args(task: Task, args: argparse.Namespace, record: dict[str, An
         if k in MLP_FIELDS
     }
     from_record = args.task is None and recorded is not None
-    recorded_mlp = isinstance(recorded, dict) and recorded.get("kind") == "mlp"
-    kind = args.policy or ("mlp" if recorded_mlp else "linear")
+    recorded_kind = recorded.get("kind") if isinstance(recorded, dict) else None
+    kind = args.policy or (recorded_kind if recorded_kind in ("mlp", "residual") else "linear")
     if kind == "linear":
         if fields:
-            raise UsageError(f"--set {', '.join(fields)} applies to --policy mlp")
+            raise UsageError(
+                f"--set {', '.join(fields)} applies to --policy mlp (hidden to residual too)"
+            )
         return with_policy(task, recorded) if from_record and args.policy is None else task
-    if recorded_mlp and from_record and not fields:
+    if kind == recorded_kind and from_record and not fields:
         return with_policy(task, recorded)
+    if kind == "residual":
+        other = [k for k in fields if k not in RESIDUAL_FIELDS]
+        if other:
+            raise UsageError(
+                f"--set {', '.join(other)} applies to --policy mlp; the residual network takes "
+                f"{', '.join(RESIDUAL_FIELDS)}"
+            )
+        try:  # a task named beside a residual record takes the record's network
+            if recorded_kind == "residual" and not fields:
+                return with_policy(task, recorded)
+            return with_residual(task, **fields)
+        except TaskError as err:
+            raise UsageError(f"--policy residual: {err}") from None
+    recorded_mlp = recorded_kind == "mlp"
     return with_mlp(task, **{**(mlp_fields(recorded) if recorded_mlp else {}), **fields})
 
 
@@ -390,10 +415,12 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
     )
     run.add_argument(
         "--policy",
-        choices=("linear", "mlp"),
+        choices=("linear", "mlp", "residual"),
         default=None,
         help="linear: the task's own (default); mlp: a network on the raw observations, its "
-        "fields set with --set (docs/policies.md), e.g. --set hidden=64,64",
+        "fields set with --set (docs/policies.md), e.g. --set hidden=64,64; residual: the "
+        "task's linear controller plus a network whose output starts at zero (--set hidden; "
+        "the task's own widths and, with --set learner=..., its settings for that learner)",
     )
     run.add_argument(
         "--preset",
@@ -439,7 +466,7 @@ def add_parsers(sub: argparse._SubParsersAction) -> None:
         default=[],
         metavar="FIELD=VALUE",
         help="override a config field, e.g. --set alpha=0.05 --set primary=adam (or a policy"
-        " field with --policy mlp)",
+        " field with --policy mlp or residual)",
     )
     run.set_defaults(func=_cmd_run)
     demo = sub.add_parser("demo", help="a small OFFER-vs-PG experiment with a figure")

@@ -106,6 +106,27 @@ class TaskError(ConfigError):
     """A task whose parts do not fit together; the message names the part and the shape."""
 
 
+@dataclass(frozen=True)
+class PolicyDefaults:
+    """A policy kind's settings on a task: its own fields (a network's ``hidden``) and, per
+    learner, the Config fields that learner takes with it, over the task's ``learner_defaults``
+    (``learner_defaults_of``)."""
+
+    fields: Mapping[str, Any] = field(default_factory=dict)
+    learners: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
+
+
+def learner_defaults_of(task: Task) -> dict[str, dict[str, Any]]:
+    """Per learner, the fields it takes on ``task`` with the policy the task has now: the
+    task's ``learner_defaults``, then its ``policy_defaults`` for that policy's kind."""
+    kind = task.policy.describe().get("kind")
+    extra = task.policy_defaults.get(kind, PolicyDefaults()).learners
+    return {
+        name: {**task.learner_defaults.get(name, {}), **extra.get(name, {})}
+        for name in {**task.learner_defaults, **extra}
+    }
+
+
 @dataclass(frozen=True, eq=False)
 class Task:
     """What Alg. 3 needs to know about a problem; bring your own by constructing one.
@@ -124,6 +145,9 @@ class Task:
     # per learner, the fields it takes on this task when chosen (``with_learner``), where they
     # were measured better than the learner's own defaults: {"pgpe": {"adam_lr": 0.01}}
     learner_defaults: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
+    # per policy kind put in place of the task's own (``offer run --policy KIND``), its settings
+    # measured best on this task: {"residual": PolicyDefaults({"hidden": (64, 64)}, {...})}
+    policy_defaults: Mapping[str, PolicyDefaults] = field(default_factory=dict)
 
     def __post_init__(self) -> None:
         validate(self)
@@ -192,6 +216,14 @@ def validate(task: Task) -> None:
             Config(learner=name).replace(**chosen)
         except (ConfigError, TypeError) as err:
             raise TaskError(f"{where}: learner_defaults[{name!r}]: {err}") from None
+    for kind, chosen in task.policy_defaults.items():
+        if not isinstance(chosen, PolicyDefaults):
+            raise TaskError(f"{where}: policy_defaults[{kind!r}] must be a PolicyDefaults")
+        for name, fields in chosen.learners.items():
+            try:
+                Config(learner=name).replace(**fields)
+            except (ConfigError, TypeError) as err:
+                raise TaskError(f"{where}: policy_defaults[{kind!r}][{name!r}]: {err}") from None
     if is_host(env):
         return  # a host (Gymnasium) environment checks itself when it is built
     if not isinstance(env, JaxEnvironment):

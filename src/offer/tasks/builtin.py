@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import replace
 
 from offer.core.config import Config
-from offer.core.task import Task
+from offer.core.task import PolicyDefaults, Task
 from offer.envs import MountainCar
 from offer.envs.helicopter import BASELINE_GAINS, Gust, Helicopter, HelicopterParams
 from offer.envs.robot_arm import RobotArm, RobotArmParams
@@ -113,6 +113,9 @@ HOVER_PGPE = {"pgpe_sigma": 0.001, "adam_lr": 2e-4}
 # PPO on the helicopter: Adam at 3e-6, the best of 3e-4 (PureJaxRL's), 3e-5 and 3e-6 (4 runs,
 # 2,000 episodes, seed 1; docs/ppo/README.md): at 3e-4 every run ends far above the start
 HOVER_PPO = {"adam_lr": 3e-6}
+# the residual network on helicopter-gust (--policy residual): 64x64 under PGPE at sigma 0.001
+# and Adam 2e-4 (docs/helicopter/README.md, "The residual network")
+GUST_RESIDUAL = PolicyDefaults({"hidden": (64, 64)}, {"pgpe": HOVER_PGPE})
 
 
 def _helicopter(gust: bool) -> Task:
@@ -135,6 +138,7 @@ def _helicopter(gust: bool) -> Task:
         policy=LinearGaussian(features.dim, 4, sigma=HOVER_SIGMA, initial=BASELINE_GAINS),
         defaults=Config(alpha=HOVER_ALPHA, eval_every=500),
         learner_defaults={"pgpe": HOVER_PGPE, "ppo": HOVER_PPO},
+        policy_defaults={"residual": GUST_RESIDUAL} if gust else {},
         description=f"beyond the paper: XCell Tempest hovering for {HOVER_STEPS // 10} s in a"
         f" static wind ~ N(0, {5 * HOVER_WIND_STD:g} m/s) per axis{what}; linear Gaussian"
         " policy on the 12 observations and a bias, from the competition's baseline controller",

@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from offer.core.task import Task, TaskError, observation_size
+from offer.core.task import PolicyDefaults, Task, TaskError, observation_size
 from offer.features import Raw
 from offer.policies import (
     MLP,
@@ -66,18 +66,23 @@ def with_mlp(
     )
 
 
-RESIDUAL_HIDDEN = (32, 32)
+RESIDUAL_HIDDEN = (32, 32)  # a task without its own residual widths (``policy_defaults``)
+RESIDUAL_FIELDS = ("hidden",)  # with_residual's arguments after the task
 
 
-def with_residual(task: Task, hidden: tuple[int, ...] = RESIDUAL_HIDDEN) -> Task:
+def with_residual(task: Task, hidden: tuple[int, ...] | None = None) -> Task:
     """The task with its linear Gaussian controller plus a residual MLP (``hidden`` layers, tanh,
-    normalised inputs) on the same features, whose output starts at zero."""
+    normalised inputs) on the same features, whose output starts at zero; ``hidden`` defaults
+    to the task's own widths for it (``policy_defaults["residual"]``), else RESIDUAL_HIDDEN."""
     old = task.policy
     if not isinstance(old, LinearGaussian):
         raise TaskError(
-            f"task {task.name!r}: a residual network is added to a linear Gaussian policy, not "
-            f"to a {type(old).__name__}"
+            f"task {task.name!r}: a residual network is added to a linear Gaussian controller "
+            f"(continuous actions), and this task's policy is a {type(old).__name__}"
         )
+    if hidden is None:
+        own = task.policy_defaults.get("residual", PolicyDefaults()).fields
+        hidden = tuple(own.get("hidden", RESIDUAL_HIDDEN))
     network = MLP(old.dim, Gaussian(old.n_actions, float(np.log(old.sigma))), tuple(hidden))
     shape = "x".join(map(str, network.hidden)) or "no hidden layer"
     return replace(

@@ -43,7 +43,7 @@ from typing import Any
 from offer.core.algorithm import algorithms, with_algorithm
 from offer.core.config import PRESETS, Config, ConfigError
 from offer.core.learner import BUDGET, episodes_per_iteration, with_learner
-from offer.core.task import first_line
+from offer.core.task import first_line, learner_defaults_of
 from offer.errors import InputError, Stopped
 from offer.experiment.record import RECORD, RUNS
 from offer.experiment.run import Interrupted, ProgressFactory, check_complete, train_and_save
@@ -357,7 +357,7 @@ def cell_configs(spec: Spec, cell: Cell) -> list[Config]:
         base = with_algorithm(task.defaults, a).preset(preset)
         config = base.replace(**fields)
         if config.learner != base.learner:  # the switch: the learner's defaults and budget
-            config = with_learner(config, explicit, task.learner_defaults)
+            config = with_learner(config, explicit, learner_defaults_of(task))
         configs.append(config)
     return [_per_episode(c, cell) for c in configs] if spec.budget == "episodes" else configs
 
