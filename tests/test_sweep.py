@@ -44,6 +44,19 @@ def rows_without_timing(path):
             'tasks = ["robot-arm"]\n[config]\nq_min = 0.3\n[grid]\nproposal_init = [0.2, 0.6]',
             "proposal_init must be a probability in [q_min, 1 - q_min]",
         ),
+        (
+            'tasks = ["robot-arm"]\n[config]\npolicy = "cnn"',
+            "policy = 'cnn'; choose from linear, mlp, residual",
+        ),
+        ('tasks = ["robot-arm"]\n[grid]\nhidden = [[0]]', "hidden = [0] is not a list of widths"),
+        (
+            'tasks = ["mountain-car-unaliased"]\n[config]\npolicy = "residual"',
+            "a linear Gaussian controller",
+        ),
+        (
+            'tasks = ["robot-arm"]\n[config]\nhidden = [8]',
+            "hidden applies to an MLP or residual policy",
+        ),
     ],
 )
 def test_a_bad_spec_gets_one_line_and_exit_2(tmp_path, capsys, text, message):
@@ -401,6 +414,14 @@ def test_a_learner_in_the_grid_brings_its_defaults_and_the_task_s_budget():
             ("offer", "robust", "pgpe"),
             "OFFER (robust, PGPE)",
         ),
+        (
+            {"learner": "pgpe", "policy": "residual", "hidden": [64, 64]},
+            "offer+pgpe+residual-64x64",
+            ("offer", "", "pgpe"),
+            "OFFER (PGPE, residual-64x64)",
+        ),
+        ({"policy": "residual"}, "offer+residual", ("offer", "", "paper"), "OFFER (residual)"),
+        ({"policy": "linear"}, "offer", ("offer", "", "paper"), "OFFER"),
     ],
 )
 def test_a_cell_s_learner_names_its_methods_apart(params, method, parts, label):
@@ -412,3 +433,31 @@ def test_a_cell_s_learner_names_its_methods_apart(params, method, parts, label):
     assert method_name("offer", params) == method
     assert split_method(method) == parts
     assert label_of(method) == label
+
+
+def test_a_cell_s_policy_is_trained_and_recorded(tmp_path):
+    """``policy = "residual"`` and ``hidden`` in a cell: the cell's task has that network (its
+    record says so), the cell is named from both, and its methods carry the policy."""
+    from offer.experiment.sweep.local import cell_configs, cell_task, load_spec, method_name
+
+    spec = tmp_path / "sweep.toml"
+    spec.write_text(
+        'tasks = ["robot-arm"]\nalgos = ["offer"]\nruns = 1\n'
+        "[config]\nepisodes = 2\neval_every = 2\neval_episodes = 1\n"
+        '[[cells]]\npolicy = "residual"\nhidden = [8]\n'
+    )
+    plain, cell = load_spec(spec).cells()  # no [grid]: its one empty point, then the cell
+    assert (plain.name, cell.name) == (
+        "robot-arm--seed=0",
+        "robot-arm--hidden=8--policy=residual--seed=0",
+    )
+    assert load_spec(spec).cells()[0].params == {}
+    assert cell_task(load_spec(spec), cell).policy.network.hidden == (8,)
+    assert [c.algo for c in cell_configs(load_spec(spec), cell)] == ["offer"]
+    assert method_name("offer", cell.params) == "offer+residual-8"
+    out = tmp_path / "out"
+    assert main(["sweep", str(spec), "--out", str(out)]) == 0
+    record = json.loads((out / cell.name / "config.json").read_text())
+    assert record["policy"]["kind"] == "residual" and record["policy"]["network"]["hidden"] == [8]
+    plain_record = json.loads((out / plain.name / "config.json").read_text())
+    assert plain_record["policy"]["kind"] == "linear"

@@ -20,8 +20,7 @@ def check_cells_memory(spec: Spec) -> None:
     """Refuse a sweep one of whose cells would not fit in this machine's memory (``check_memory``,
     per distinct task and parameters; a cell's seed changes no size), before any cell runs."""
     from offer.core.memory import check_memory
-    from offer.experiment.sweep.local import cell_configs
-    from offer.tasks.loading import load_task
+    from offer.experiment.sweep.local import cell_configs, cell_task
 
     seen = set()
     for cell in spec.cells():
@@ -29,7 +28,7 @@ def check_cells_memory(spec: Spec) -> None:
         if key not in seen:
             seen.add(key)
             try:
-                check_memory(load_task(cell.task), cell_configs(spec, cell), spec.runs)
+                check_memory(cell_task(spec, cell), cell_configs(spec, cell), spec.runs)
             except ConfigError as err:
                 raise UsageError(f"cell {cell.name}: {err}") from None
 

@@ -37,6 +37,7 @@ from offer.experiment.sweep.local import (
     SPEC_COPY,
     Spec,
     method_name,
+    method_policy,
     parse_spec,
     split_method,
 )
@@ -159,6 +160,7 @@ def label_of(method: str) -> str:
     base = LABELS.get(algo, algo)
     extra = [preset] if preset else []
     extra += [] if learner == DEFAULT_LEARNER else [learner.upper()]
+    extra += [method_policy(method)] if method_policy(method) else []
     return f"{base} ({', '.join(extra)})" if extra else base
 
 

@@ -92,6 +92,29 @@ def with_residual(task: Task, hidden: tuple[int, ...] | None = None) -> Task:
     )
 
 
+POLICY_KINDS = ("linear", "mlp", "residual")  # offer run --policy, a sweep cell's policy
+
+
+def with_policy_kind(task: Task, kind: str, **fields: Any) -> Task:
+    """The task with a policy of ``kind`` (POLICY_KINDS) and its fields in place of its own:
+    ``linear`` the task's own, ``mlp`` ``with_mlp``, ``residual`` ``with_residual``."""
+    if kind == "mlp":
+        return with_mlp(task, **fields)
+    if kind == "residual":
+        other = sorted(set(fields) - set(RESIDUAL_FIELDS))
+        if other:
+            raise TaskError(
+                f"{', '.join(other)} applies to an MLP policy; the residual network takes "
+                f"{', '.join(RESIDUAL_FIELDS)}"
+            )
+        return with_residual(task, **fields)
+    if kind != "linear":
+        raise TaskError(f"unknown policy {kind!r}; choose from {', '.join(POLICY_KINDS)}")
+    if fields:
+        raise TaskError(f"{', '.join(sorted(fields))} applies to an MLP or residual policy")
+    return task
+
+
 def with_squashed(task: Task) -> Task:
     """The task with its Gaussian's actions squashed by tanh into the environment's
     ``action_bounds`` (``policies.Squashed``); the task itself if they are squashed already."""

@@ -10,9 +10,11 @@ An ``algos`` entry may name a preset, ``offer+robust``: such entries train in ce
 (each point again with ``preset`` among its parameters), since a results directory holds one
 run of each algorithm. A point that sets ``learner`` (``[[cells]]`` with ``learner = "pgpe"``)
 trains every algorithm under that learner: the benchmark's methods ``offer+pgpe``, ``pg+pgpe``,
-... (``method_name``). ``budget = "episodes"`` makes ``episodes`` and ``eval_every`` count
-episodes, not iterations: each algorithm's are divided by its ``batch_size`` (EPOpt's 20), so
-that every algorithm of a task trains on as many episodes per run. ``[thresholds]`` (a penalty
+... (``method_name``); one that sets ``policy`` (and ``hidden``) trains that policy in place of
+the task's own (``offer run --policy``; ``cell_task``). ``budget = "episodes"`` makes
+``episodes`` and ``eval_every`` count episodes, not iterations: each algorithm's are divided by
+its ``batch_size`` (EPOpt's 20), so that every algorithm of a task trains on as many episodes
+per run. ``[thresholds]`` (a penalty
 per task) is for the benchmark report (``offer.studies.benchmark``); the sweep only checks it.
 
 Each cell is an ordinary results directory (``offer run``'s format: ``offer plot``, ``offer
@@ -43,11 +45,12 @@ from typing import Any
 from offer.core.algorithm import algorithms, with_algorithm
 from offer.core.config import PRESETS, Config, ConfigError
 from offer.core.learner import BUDGET, episodes_per_iteration, with_learner
-from offer.core.task import first_line, learner_defaults_of
+from offer.core.task import Task, first_line, learner_defaults_of
 from offer.errors import InputError, Stopped
 from offer.experiment.record import RECORD, RUNS
 from offer.experiment.run import Interrupted, ProgressFactory, check_complete, train_and_save
 from offer.tasks.loading import load_task
+from offer.tasks.mlp import POLICY_KINDS, with_policy_kind
 
 INDEX = "sweep.json"
 SPEC_COPY = "sweep.toml"
@@ -66,6 +69,7 @@ KEYS = {
 }
 BUDGETS = ("iterations", "episodes")  # what ``episodes`` and ``eval_every`` count
 PRESET = "preset"  # the parameter that names an algos entry's preset (offer+robust)
+POLICY, HIDDEN = "policy", "hidden"  # a cell's policy kind and widths (offer run --policy)
 LEARNER = "learner"  # the Config field of a cell's learner (a [grid] or [[cells]] may set it)
 DEFAULT_LEARNER = Config().learner  # a method's name leaves the paper's learner out
 
@@ -105,6 +109,8 @@ class Cell:
 
 
 def _text(value: Any) -> str:
+    if isinstance(value, list):  # a network's widths: 64x64
+        return "x".join(map(str, value))
     return f"{value:g}" if isinstance(value, float) else str(value)
 
 
@@ -121,7 +127,16 @@ def method_name(algo: str, params: dict[str, Any]) -> str:
     parameters choose a learner other than the paper's (``offer+robust+pgpe``)."""
     learner = params.get(LEARNER, DEFAULT_LEARNER)
     parts = [algo, params.get(PRESET, ""), "" if learner == DEFAULT_LEARNER else learner]
-    return "+".join(p for p in parts if p)
+    return "+".join(p for p in [*parts, policy_label(params)] if p)
+
+
+def policy_label(params: dict[str, Any]) -> str:
+    """A cell's policy in a method's name: "" for the task's own, ``residual`` or
+    ``residual-64x64`` (with its widths), ``mlp``."""
+    kind = params.get(POLICY, "linear")
+    if kind == "linear":
+        return ""
+    return f"{kind}-{_text(params[HIDDEN])}" if HIDDEN in params else kind
 
 
 def split_method(method: str) -> tuple[str, str, str]:
@@ -129,8 +144,17 @@ def split_method(method: str) -> tuple[str, str, str]:
     -> ("offer", "robust", "pgpe"); ``pg`` -> ("pg", "", "paper")."""
     algo, *rest = method.split("+")
     preset = next((r for r in rest if r in PRESETS), "")
-    learner = next((r for r in rest if r not in PRESETS), DEFAULT_LEARNER)
+    learner = next(
+        (r for r in rest if r not in PRESETS and r != method_policy(method)), DEFAULT_LEARNER
+    )
     return algo, preset, learner
+
+
+def method_policy(method: str) -> str:
+    """The policy part of a method's name (``policy_label``): ``offer+pgpe+residual-64x64`` ->
+    ``residual-64x64``; "" for the task's own."""
+    kinds = tuple(k for k in POLICY_KINDS if k != "linear")
+    return next((r for r in method.split("+")[1:] if r.startswith(kinds)), "")
 
 
 @dataclass(frozen=True)
@@ -164,7 +188,7 @@ class Spec:
 def _check_fields(table: Any, where: str) -> dict[str, Any]:
     if not isinstance(table, dict):
         raise SweepError(f"{where} must be a table of Config fields, got {table!r}")
-    names = {f.name for f in fields(Config)} - {"algo"}
+    names = ({f.name for f in fields(Config)} - {"algo"}) | {POLICY, HIDDEN}
     unknown = sorted(set(table) - names)
     if unknown:
         raise SweepError(f"{where}: unknown Config field(s) {', '.join(unknown)}")
@@ -172,7 +196,19 @@ def _check_fields(table: Any, where: str) -> dict[str, Any]:
 
 
 def _check_value(name: str, value: Any, where: str) -> None:
-    """A Config field's value, checked by Config itself (types and ranges)."""
+    """A Config field's value, checked by Config itself (types and ranges); a cell's policy
+    kind (POLICY_KINDS) and a network's widths (a list of integers >= 1)."""
+    if name == POLICY:
+        if value not in POLICY_KINDS:
+            raise SweepError(f"{where}: policy = {value!r}; choose from {', '.join(POLICY_KINDS)}")
+        return
+    if name == HIDDEN:
+        widths = isinstance(value, list) and all(
+            isinstance(w, int) and not isinstance(w, bool) and w >= 1 for w in value
+        )
+        if not widths:
+            raise SweepError(f"{where}: hidden = {value!r} is not a list of widths like [64, 64]")
+        return
     kind = type(getattr(Config(), name))
     if kind is bool or isinstance(value, bool) != (kind is bool):
         raise SweepError(f"{where}: {name} = {value!r} is not a {kind.__name__}")
@@ -341,15 +377,24 @@ def load_spec(path: str | Path) -> Spec:
     return result
 
 
+def cell_task(spec: Spec, cell: Cell) -> Task:
+    """The cell's task with its policy (``policy``, ``hidden``: the cell's, else [config]'s) in
+    place of its own."""
+    chosen = {**spec.config, **cell.params}
+    widths = {HIDDEN: tuple(chosen[HIDDEN])} if HIDDEN in chosen else {}
+    return with_policy_kind(load_task(cell.task), chosen.get(POLICY, "linear"), **widths)
+
+
 def cell_configs(spec: Spec, cell: Cell) -> list[Config]:
     """The cell's Configs, one per algorithm: the task's defaults, the algorithm's, the cell's
     preset, [config], the cell's fields (a learner chosen there brings its defaults and, when
     batched, the task's budget in episodes: ``with_learner``); with ``budget = "episodes"``,
     then ``episodes`` and ``eval_every`` divided by each algorithm's episodes per iteration
     (``SweepError`` unless exactly)."""
-    task = load_task(cell.task)
+    task = cell_task(spec, cell)
     params = {k: v for k, v in cell.params.items() if k != PRESET}
     fields = {**spec.config, **params}  # an explicit cell's fields win over [config]
+    fields = {k: v for k, v in fields.items() if k not in (POLICY, HIDDEN)}
     preset = cell.params.get(PRESET) or PRESETS[0]
     explicit = {*fields, *(BUDGET if spec.budget == "episodes" else ())}
     configs = []
@@ -391,7 +436,7 @@ def run_cell(
     """
     directory = Path(out) / cell.name
     started = time.time()
-    task = load_task(cell.task)
+    task = cell_task(spec, cell)
     resume = (directory / RECORD).is_file()  # finished algorithms are reused, not retrained
     train_and_save(
         task,
