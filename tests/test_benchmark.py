@@ -159,18 +159,22 @@ def _toml(table: dict, prefix: str = "") -> str:
 
 
 TINY_TASKS = ["mountain-car-unaliased", "robot-arm"]
+FOUR = ("offer", "pg", "epopt", "offer+robust")  # the paper's pair, a peer, the robust preset
 
 
 @pytest.mark.parametrize(
-    "tasks",
-    [  # the slow suite: one task's sections (72 trainings cost ten minutes); -m full: two
-        pytest.param(TINY_TASKS[1:], marks=pytest.mark.slow, id="one-task"),
-        pytest.param(TINY_TASKS, marks=pytest.mark.full, id="two-tasks"),
+    ("tasks", "algos"),
+    [  # the slow suite: one task's sections with four of the seven methods (each method and
+        # learner is its own training; 72 of them cost ten minutes); -m full: two tasks, all
+        pytest.param(TINY_TASKS[1:], FOUR, marks=pytest.mark.slow, id="one-task-four-methods"),
+        pytest.param(TINY_TASKS, None, marks=pytest.mark.full, id="two-tasks"),
     ],
 )
-def test_the_benchmark_runs_end_to_end_at_a_tiny_budget(tmp_path, capsys, tasks):
+def test_the_benchmark_runs_end_to_end_at_a_tiny_budget(tmp_path, capsys, tasks, algos):
     spec = tomllib.loads(SPEC.read_text())
     spec["tasks"], spec["runs"] = tasks, 2
+    if algos is not None:
+        spec["algos"] = [a for a in spec["algos"] if a in algos]
     spec["config"] = {"episodes": 40, "eval_every": 20, "eval_episodes": 2}
     assert spec["cells"] == [{"learner": "pgpe"}, {"learner": "ppo"}]
     # 10 draws per iteration (EPOpt keeps 1 in 10): 20 episodes under PGPE, 10 under PPO

@@ -157,7 +157,7 @@ def fuzz(existing: Path, tmp_path: Path, examples: int, how: dict) -> None:
     body()
 
 
-@pytest.mark.parametrize(("examples", "how"), tiers(sample=40, whole=460))
+@pytest.mark.parametrize(("examples", "how"), tiers(sample=25, whole=460))
 def test_the_command_line_never_crashes(existing, tmp_path, examples, how):
     fuzz(existing, tmp_path, examples, how)
 

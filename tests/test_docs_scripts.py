@@ -149,11 +149,19 @@ def test_fstar_window():
     assert all(line.startswith("  q over training:  [") for line in lines[2::3])
 
 
-@pytest.mark.slow
-def test_helicopter_levers(tmp_path):
+LEVERS = ["pg", "offer-defensive", "offer-defensive-trust-squashed", "pg-trust-residual"]
+
+
+@pytest.mark.parametrize(
+    "names",
+    [  # the slow suite: PG's row and the defensive one paired with it; -m full: the policies too
+        pytest.param(LEVERS[:2], marks=pytest.mark.slow, id="two"),
+        pytest.param(LEVERS, marks=pytest.mark.full, id="four"),
+    ],
+)
+def test_helicopter_levers(tmp_path, names):
     """``python docs/helicopter/levers.py 2 4 --rows ...``: one JSON line per row asked for,
     its levers and policy applied."""
-    names = ["pg", "offer-defensive", "offer-defensive-trust-squashed", "pg-trust-residual"]
     out = run_script(DOCS / "helicopter/levers.py", "2", "4", "--rows", *names)
     rows = [json.loads(line) for line in out.splitlines()]
     assert [
@@ -163,7 +171,7 @@ def test_helicopter_levers(tmp_path):
         ("offer-defensive", "offer", 0.1, None, "linear"),
         ("offer-defensive-trust-squashed", "offer", 0.1, 3.0, "squashed"),
         ("pg-trust-residual", "pg", None, 3.0, "residual"),
-    ]
+    ][: len(names)]
     for r in rows:
         assert len(r["expected"]) == 2 and all(math.isfinite(x) for x in r["expected"])
         assert all(0 <= c <= 1 for c in r["crashed_gust"])
@@ -176,35 +184,53 @@ def test_helicopter_levers(tmp_path):
     assert "s.e.)" in printed[3]  # offer-defensive paired with pg
 
 
-@pytest.mark.slow
-def test_pgpe_helicopter_rows(tmp_path):
+PGPE_ROWS = {  # a row's (algo, learner, policy)
+    "pgpe-pg-lr-0.0002": ("pg", "pgpe", "linear"),
+    "pgpe-offer-lr-0.0002": ("offer", "pgpe", "linear"),
+    "pgpe-pg-residual-64-sigma-0.001": ("pg", "pgpe", "residual-64"),
+    "pgpe-offer-residual-64-sigma-0.001": ("offer", "pgpe", "residual-64"),
+    "pgpe-offer-sigma-0.001-lr-0.0002-pgust-0.04": ("offer", "pgpe", "linear"),
+    "ppo-pg-lr-3e-06": ("pg", "ppo", "linear"),
+    "ppo-offer-lr-3e-06": ("offer", "ppo", "linear"),
+}
+
+
+@pytest.mark.parametrize(
+    "names",
+    [  # the slow suite: the network's PGPE pair and OFFER-PPO; -m full: every kind of row
+        pytest.param([*list(PGPE_ROWS)[2:4], "ppo-offer-lr-3e-06"], marks=pytest.mark.slow, id="3"),
+        pytest.param(list(PGPE_ROWS), marks=pytest.mark.full, id="every-kind"),
+    ],
+)
+def test_pgpe_helicopter_rows(tmp_path, names):
     """``python docs/pgpe/helicopter.py 2 200 --rows ...``: the start and PGPE rows (one
-    iteration of 100 episodes here), each its sampler and policy, then their table, OFFER's row
-    paired with PG's of the same step."""
-    names = ["start", "pgpe-pg-lr-0.0002", "pgpe-offer-lr-0.0002", "pgpe-offer-residual-lr-0.0002"]
-    names += ["ppo-pg-lr-3e-06", "ppo-offer-lr-3e-06"]  # PPO: 4 iterations of 50 episodes
+    iteration of 100 episodes here), each its sampler and policy, then their table, each OFFER
+    row paired with PG's of the same levers; a frontier row trained at its own P(gust)."""
+    names = ["start", *names]
     out = run_script(DOCS / "pgpe/helicopter.py", "2", "200", "--rows", *names)
     rows = [json.loads(line) for line in out.splitlines()]
     assert [r["row"] for r in rows] == names
     assert "algo" not in rows[0]  # the baseline controller, untrained
     assert [(r["algo"], r["learner"], r["policy"]) for r in rows[1:]] == [
-        ("pg", "pgpe", "linear"),
-        ("offer", "pgpe", "linear"),
-        ("offer", "pgpe", "residual"),
-        ("pg", "ppo", "linear"),
-        ("offer", "ppo", "linear"),
+        PGPE_ROWS[n] for n in names[1:]
     ]
-    assert rows[-1]["curve_episode"][-1] == 200
-    assert ["std_final" in r for r in rows] == [False] * 4 + [True] * 2
-    for r in rows[-2:]:  # the learned std starts at the task's sigma, 0.02; 4 steps of 3e-6
-        assert all(abs(s - 0.02) < 1e-3 for s in r["std_final"])
+    for r in rows[1:]:
+        assert r["curve_episode"][-1] == 200
+        assert len(r["curve_calm"]) == len(r["curve_gust"]) == 2  # per run
+        assert len(r["curve_calm"][0]) == len(r["curve_episode"])
+        assert ("std_final" in r) == (r["learner"] == "ppo")
+        assert r.get("p_gust") == (0.04 if r["row"].endswith("-pgust-0.04") else None)
+        if r["learner"] == "ppo":  # the learned std starts at the task's sigma, 0.02; 4 steps
+            assert all(abs(s - 0.02) < 1e-3 for s in r["std_final"])
     for r in rows:
         assert len(r["expected"]) == 2 and all(math.isfinite(x) for x in r["expected"])
     saved = tmp_path / "pgpe.jsonl"
     saved.write_text(out)
     printed = run_script(DOCS / "pgpe/helicopter.py", "--table", str(saved)).splitlines()
-    assert len(printed) == 2 + len(names) and "%" in printed[4].split("|")[-2]
-    assert "%" in printed[-1].split("|")[-2]  # OFFER-PPO paired with PPO's pg row
+    assert len(printed) == 2 + len(names)
+    for name, line in zip(names, printed[2:], strict=True):
+        paired = "-offer-" in name and name.replace("-offer-", "-pg-") in names
+        assert ("%" in line.split("|")[-2]) == paired, line
 
 
 @pytest.mark.slow
@@ -244,9 +270,9 @@ def test_ppo_allocation_rows(tmp_path):
 
 @pytest.mark.slow
 def test_robust_table(tmp_path):
-    """``python docs/robust/table.py 2 robot-arm``: faithful and robust rows of OFFER and PG (and
-    squashing alone), the arm's lost runs counted, and the table printed from them."""
-    out = run_script(DOCS / "robust/table.py", "2", "robot-arm")
+    """``python docs/robust/table.py 2 robot-arm --episodes 500``: faithful and robust rows of
+    OFFER and PG (and squashing alone), the arm's lost runs counted, and the table printed."""
+    out = run_script(DOCS / "robust/table.py", "2", "robot-arm", "--episodes", "500")
     rows = [json.loads(line) for line in out.splitlines()]
     assert [(r["preset"], r["algo"]) for r in rows] == [
         (p, a) for p in ("faithful", "robust", "squashed") for a in ("offer", "pg")

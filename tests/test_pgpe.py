@@ -157,8 +157,16 @@ def test_a_network_s_input_statistics_are_not_perturbed():
     assert np.all(np.abs(kernel) > 0)
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("algo", algorithms())
+BENCHMARKED = ("offer", "pg", "epopt")
+
+
+@pytest.mark.parametrize(
+    "algo",
+    [  # offer, pg and epopt train under PGPE in the slow suite's benchmark end to end too
+        pytest.param(a, marks=pytest.mark.full if a in BENCHMARKED else pytest.mark.slow)
+        for a in algorithms()
+    ],
+)
 def test_every_sampler_trains_with_pgpe(algo):
     """Each sampler's weights, proposal step and diagnostics with pairs: finite, env steps
     counted for both episodes of every pair, weights bounded where the sampler bounds them."""

@@ -12,6 +12,7 @@ import pytest
 
 import offer
 from offer import features
+from offer.core.algorithm import algorithms
 from offer.core.learner import trained_task, with_learner
 from offer.core.rollout import Trajectory, rollout_batch
 from offer.core.train import make_train, run_keys
@@ -338,8 +339,16 @@ def test_bad_ppo_fields_are_named(field, value, message):
         offer.Config().replace(**{field: value})
 
 
-@pytest.mark.slow
-@pytest.mark.parametrize("algo", ["offer", "pg", "oversample", "fixed-is", "epopt", "active-is"])
+BENCHMARKED = ("offer", "pg", "epopt")
+
+
+@pytest.mark.parametrize(
+    "algo",
+    [  # offer, pg and epopt train under PPO in the slow suite's benchmark end to end too
+        pytest.param(a, marks=pytest.mark.full if a in BENCHMARKED else pytest.mark.slow)
+        for a in algorithms()
+    ],
+)
 def test_every_sampler_trains_with_ppo(algo):
     """Each sampler's weights, proposal step and diagnostics under PPO: finite, and the env
     steps every episode of every batch."""

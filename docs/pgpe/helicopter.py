@@ -78,6 +78,12 @@ ROWS |= {
     "ppo-pg-residual-lr-3e-06": ("pg", {**PPO, "adam_lr": 3e-6, "policy": "residual"}),
     "ppo-offer-residual-lr-3e-06": ("offer", {**PPO, "adam_lr": 3e-6, "policy": "residual"}),
 }
+FRONTIER = (0.0025, 0.005, 0.02, 0.04)  # true P(gust) to train at; every row is evaluated at 0.01
+ROWS |= {  # the calm-gust frontier (issue 42): OFFER trained at another gust weight
+    f"{name}-pgust-{p:g}": (ROWS[name][0], {**ROWS[name][1], "p_gust": p})
+    for name in ("pgpe-offer-sigma-0.001-lr-0.0002", "pgpe-offer-residual-64-sigma-0.001")
+    for p in FRONTIER
+}
 POLICIES = {  # "residual" is 32x32, as its rows were measured; "residual-W" is W x W
     "linear": lambda t: t,
     "residual": lambda t: with_residual(t, (32, 32)),
@@ -91,13 +97,15 @@ def row(name: str, runs: int, episodes: int, episodes_per_stratum: int = 100) ->
     algo, changes = ROWS[name]
     changes = dict(changes)
     policy = changes.pop("policy", "linear")
+    p_gust = changes.pop("p_gust", None)
     task = POLICIES[policy](offer.make("helicopter-gust"))
     config = task.defaults.replace(algo=algo, **changes)
     per = episodes_per_iteration(config)
     iterations = episodes // per
     config = config.replace(episodes=iterations, eval_every=max(1, iterations // 10))
     start = time.perf_counter()
-    curves = offer.train(task, config, runs=runs, seed=0)
+    trained_on = task if p_gust is None else task.with_p(gust=p_gust)
+    curves = offer.train(trained_on, config, runs=runs, seed=0)
     trained = trained_task(task, config.learner)  # PPO's policy has its learned std
     final = final_strata(trained, curves.final_state.theta, episodes=episodes_per_stratum)
     ess = curves.ess_fraction[:, 1:]
@@ -109,6 +117,7 @@ def row(name: str, runs: int, episodes: int, episodes_per_stratum: int = 100) ->
         "row": name,
         "algo": algo,
         **changes,
+        **({} if p_gust is None else {"p_gust": p_gust}),
         "policy": policy,
         "runs": runs,
         "episodes": episodes,
@@ -119,6 +128,8 @@ def row(name: str, runs: int, episodes: int, episodes_per_stratum: int = 100) ->
         "crashed_gust": final.crashed[:, 1].tolist(),
         "above_2x_start": int(np.sum(final.combined > 2 * START)),
         "curve": np.asarray(curves.penalty).tolist(),
+        "curve_calm": np.asarray(curves.penalty_strata[..., 0]).tolist(),
+        "curve_gust": np.asarray(curves.penalty_strata[..., 1]).tolist(),
         "curve_episode": (np.asarray(curves.episode) * per).tolist(),
         "ess_final": ess[:, -1].tolist(),
         "ess_lowest": np.min(ess, axis=1).tolist(),

@@ -1,10 +1,10 @@
 """Faithful against robust, OFFER and PG, on every built-in task and the worked example.
 
-``python docs/robust/table.py [RUNS] [TASK ...] >> rows.jsonl`` trains RUNS runs (default 48,
-seed 0, each task's defaults) of every preset x algorithm (and squashing alone where it applies)
-and prints one JSON line per row. ``--from-report DIR`` prints the rows of an ``offer reproduce``
-report instead (each panel's faithful and robust runs), and ``--table FILE ...`` the markdown
-table of saved rows (docs/robust/README.md).
+``python docs/robust/table.py [RUNS] [TASK ...] [--episodes N] >> rows.jsonl`` trains RUNS runs
+(default 48, seed 0, each task's defaults or N episodes) of every preset x algorithm (and
+squashing alone where it applies) and prints one JSON line per row. ``--from-report DIR`` prints
+the rows of an ``offer reproduce`` report instead (each panel's faithful and robust runs), and
+``--table FILE ...`` the markdown table of saved rows (docs/robust/README.md).
 """
 
 import json
@@ -40,10 +40,15 @@ def main(argv: list[str]) -> None:
     if argv[:1] == ["--from-report"]:
         from_report(Path(argv[1]))
         return
+    budget = None
+    if "--episodes" in argv:  # one budget for every task asked for
+        at = argv.index("--episodes")
+        budget, argv = int(argv[at + 1]), argv[:at] + argv[at + 2 :]
     runs = int(argv[0]) if argv else 48
     for name in argv[1:] or TASKS:
         task = offer.load_task(name)
-        for row in compare(task, runs, seed=0, episodes=EPISODES.get(name)):
+        episodes = EPISODES.get(name) if budget is None else budget
+        for row in compare(task, runs, seed=0, episodes=episodes):
             print(json.dumps(row), flush=True)
 
 
