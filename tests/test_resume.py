@@ -73,9 +73,9 @@ def resume(out: Path) -> subprocess.CompletedProcess:
 
 @pytest.mark.parametrize(
     ("sig", "code"),
-    [
+    [  # SIGINT's own path (Ctrl-C) is the slow suite's in tests/test_reproduce_resume.py
         pytest.param(signal.SIGTERM, 143, marks=pytest.mark.slow),
-        pytest.param(signal.SIGINT, 130, marks=pytest.mark.slow),
+        pytest.param(signal.SIGINT, 130, marks=pytest.mark.full),
     ],
 )
 def test_a_signal_saves_the_points_so_far_and_resume_finishes_the_run(
