@@ -322,3 +322,42 @@ def test_the_wind_pages_significance_table_is_the_scripts_output_on_the_benchmar
         cells = [c.strip() for c in row.strip("|").split("|")]
         total, strong = float(cells[2].split(" ± ")[0]), float(cells[3])
         assert 0 <= strong <= total * 1.001, row
+
+
+def _row(name: str, algo: str | None, policy: str, calm: list, crashed: list, **more) -> dict:
+    """A row of docs/pgpe/helicopter.py with the fields the plots read (two runs, 3 points)."""
+    row = {"row": name, "policy": policy, "runs": 2, "calm": calm, "crashed_gust": crashed}
+    curve = {k: [[3000.0, 2000.0, 1000.0]] * 2 for k in ("curve", "curve_calm", "curve_gust")}
+    curve["curve_episode"] = [0, 5000, 10000]
+    return {**row, **({} if algo is None else {"algo": algo}), **curve, **more}
+
+
+def test_the_frontier_joins_offers_rows_by_controller_in_order_of_their_gust_weight(tmp_path):
+    """``docs/helicopter/frontier.py``: each frontier is one controller's OFFER rows (its row at
+    the task's P(gust) and those trained at another), sorted by P(gust); PG's rows and a single
+    point are no frontier; the figure and the curves' figure are written."""
+    rows = [
+        _row("start", None, "linear", [679.0, 679.0], [0.4, 0.4]),
+        _row("lin-pgust-0.04", "offer", "linear", [900.0, 1100.0], [0.1, 0.2], p_gust=0.04),
+        _row("lin", "offer", "linear", [700.0, 800.0], [0.3, 0.2]),
+        _row("lin-pgust-0.0025", "offer", "linear", [600.0, 600.0], [0.5, 0.3], p_gust=0.0025),
+        _row("net", "offer", "residual-64", [650.0, 650.0], [0.2, 0.2]),
+        _row("net-pgust-0.02", "offer", "residual-64", [700.0, 660.0], [0.1, 0.1], p_gust=0.02),
+        _row("pg-net", "pg", "residual-64", [300.0, 400.0], [0.5, 0.4]),
+        _row("fixed", "offer", "residual-32", [640.0, 640.0], [0.2, 0.2]),
+    ]
+    saved = tmp_path / "rows.jsonl"
+    saved.write_text("".join(json.dumps(r) + "\n" for r in rows))
+    frontier = runpy.run_path(str(DOCS / "helicopter/frontier.py"))
+    found = frontier["frontiers"](rows)
+    expected = {
+        ("linear", "lin"): [(0.0025, 0.4, 600.0), (0.01, 0.25, 750.0), (0.04, 0.15, 1000.0)],
+        ("residual network", "net"): [(0.01, 0.2, 650.0), (0.02, 0.1, 680.0)],
+    }
+    assert list(found) == list(expected)
+    for key, points in expected.items():
+        np.testing.assert_allclose(found[key], points)
+    run_script(DOCS / "helicopter/frontier.py", str(tmp_path / "frontier.png"), str(saved))
+    run_script(DOCS / "helicopter/curves.py", str(tmp_path / "curves.png"), str(saved))
+    for name in ("frontier.png", "curves.png"):
+        assert (tmp_path / name).stat().st_size > 10_000

@@ -64,7 +64,7 @@ ROWS |= {  # the residual network's levers (issue 42): widths x sigma x sampler,
         {**PGPE, "adam_lr": 2e-4, "pgpe_sigma": sigma, "policy": f"residual-{w}", **levers},
     )
     for w in (32, 64, 128)
-    for sigma in (0.0005, 0.001, 0.002)
+    for sigma in (0.0005, 0.001, 0.002, 0.004)
     for sampler, (algo, levers) in SAMPLERS_OF_ROWS.items()
 }
 PPO = {"learner": "ppo", "batch_size": 50}  # PureJaxRL's settings but the step (s.13)
