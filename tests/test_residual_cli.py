@@ -49,9 +49,9 @@ def test_the_bare_command_takes_the_tasks_widths_and_its_pgpe_settings(resolved)
 
 def test_set_hidden_and_set_fields_win_over_the_tasks_own(resolved):
     argv = ["helicopter-gust", "--policy", "residual", "--set", "learner=pgpe"]
-    task, configs = resolved(*argv, "--set", "hidden=16,8", "--set", "pgpe_sigma=0.002")
+    task, configs = resolved(*argv, "--set", "hidden=16,8", "--set", "pgpe_sigma=0.003")
     assert task.policy.network.hidden == (16, 8)
-    assert {c.pgpe_sigma for c in configs.values()} == {0.002}
+    assert {c.pgpe_sigma for c in configs.values()} == {0.003}
     assert {c.adam_lr for c in configs.values()} == {GUST_RESIDUAL.learners["pgpe"]["adam_lr"]}
 
 
@@ -132,7 +132,7 @@ def test_the_network_is_recorded_reloaded_and_evaluated_to_its_numbers(residual_
     assert record["policy"]["kind"] == "residual"
     assert record["policy"]["network"]["hidden"] == [64, 64]
     (config,) = record["configs"]
-    assert (config["learner"], config["pgpe_sigma"], config["adam_lr"]) == ("pgpe", 0.001, 2e-4)
+    assert (config["learner"], config["pgpe_sigma"], config["adam_lr"]) == ("pgpe", 0.002, 2e-4)
     saved = load_policy(residual_run, "offer", run=1)
     assert isinstance(saved.task.policy, Residual) and saved.task.policy.network.hidden == (64, 64)
     table = evaluate_saved(residual_run)  # the saved networks give the last evaluation exactly

@@ -113,9 +113,12 @@ HOVER_PGPE = {"pgpe_sigma": 0.001, "adam_lr": 2e-4}
 # PPO on the helicopter: Adam at 3e-6, the best of 3e-4 (PureJaxRL's), 3e-5 and 3e-6 (4 runs,
 # 2,000 episodes, seed 1; docs/ppo/README.md): at 3e-4 every run ends far above the start
 HOVER_PPO = {"adam_lr": 3e-6}
-# the residual network on helicopter-gust (--policy residual): 64x64 under PGPE at sigma 0.001
-# and Adam 2e-4 (docs/helicopter/README.md, "The residual network")
-GUST_RESIDUAL = PolicyDefaults({"hidden": (64, 64)}, {"pgpe": HOVER_PGPE})
+# the residual network on helicopter-gust (--policy residual): 64x64 under PGPE at sigma 0.002
+# and Adam 2e-4, the best OFFER row of widths 32/64/128 x sigma 0.0005-0.004 (8 runs, seed 0,
+# 10,000 episodes; docs/helicopter/README.md, "The residual network")
+GUST_RESIDUAL = PolicyDefaults(
+    {"hidden": (64, 64)}, {"pgpe": {"pgpe_sigma": 0.002, "adam_lr": 2e-4}}
+)
 
 
 def _helicopter(gust: bool) -> Task:
