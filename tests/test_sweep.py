@@ -435,6 +435,7 @@ def test_a_cell_s_learner_names_its_methods_apart(params, method, parts, label):
     assert label_of(method) == label
 
 
+@pytest.mark.slow  # a network trained end to end (23 s); the default suite checks names and errors
 def test_a_cell_s_policy_is_trained_and_recorded(tmp_path):
     """``policy = "residual"`` and ``hidden`` in a cell: the cell's task has that network (its
     record says so), the cell is named from both, and its methods carry the policy."""
