@@ -5,7 +5,8 @@ episodes per iteration: 2 x pairs for PGPE, the batch for PPO) iterations, then 
 run's final policy (PGPE's mean, PPO's with its learned std) with 100 episodes per stratum
 (``studies.helicopter.final_strata``) and prints one JSON line per row with the fields of
 docs/helicopter/levers.py; ``--table`` prints the markdown table of saved rows (the row
-``start`` is the baseline controller, evaluated the same way):
+``start`` is the baseline controller, evaluated the same way). A row named ``...-pgust-P``
+trains at a true P(gust) of P and is evaluated at the task's 0.01 (docs/helicopter/frontier.py):
 
     python docs/pgpe/helicopter.py [RUNS [EPISODES]] [--rows NAME ...] > docs/pgpe/helicopter.jsonl
     python docs/pgpe/helicopter.py --table docs/pgpe/helicopter.jsonl
