@@ -656,6 +656,18 @@ def room(base, tmp_path_factory) -> int:
         return (stats.f_blocks - stats.f_bfree) * stats.f_frsize
 
 
+def only_the_figure_is_missing(out: Path) -> bool:
+    """Whether a results directory holds every result of a finished run but its figure."""
+    from offer.errors import InputError
+    from offer.experiment.run import check_complete
+
+    try:
+        check_complete(out)
+    except InputError as err:
+        return "figure.png" in str(err)
+    return False
+
+
 @pytest.mark.parametrize("fraction", [0.1, 0.5, 0.9], ids=["10%", "50%", "90%"])
 def test_a_full_disk_fails_with_one_line_and_leaves_nothing_readable(
     base, room, tmp_path, fraction
@@ -664,7 +676,8 @@ def test_a_full_disk_fails_with_one_line_and_leaves_nothing_readable(
     that it fills up early, midway, near the end): status 2, one line on stderr apart from
     warnings (fewer than 3 lines in all: no traceback, no orbax log), and no reader takes what it
     left for a complete result: plot, evaluate, compare and load_policy each refuse with one
-    line."""
+    line; unless the disk filled on the figure alone, after every result was whole and
+    checksummed (as it did once at 90%), when they read those results."""
     size = max(16 * 1024, int(room * fraction) // 4096 * 4096)
     with tmpfs(tmp_path / "disk", size) as disk:
         out = disk / NAME
@@ -679,11 +692,19 @@ def test_a_full_disk_fails_with_one_line_and_leaves_nothing_readable(
         elif done.returncode != 2 or len(error_lines(err)) != 1 or len(lines) >= 3:
             problems.append(f"offer run: not status 2 with one line: {shown}")
         left = sorted(os.listdir(out)) if out.is_dir() else []
+        # the disk filled on the last file, the figure (drawn from the results once they are
+        # whole and checksummed): the run fails as above, and the results are readable
+        whole = out.is_dir() and only_the_figure_is_missing(out)
         for reader in ("plot", "evaluate", "compare", "load_policy"):
             scratch = tmp_path / "scratch" / reader
             scratch.mkdir(parents=True)
             outcome = READERS[reader](out, scratch)
-            if "Traceback" in outcome.err or outcome.rc != 2 or len(error_lines(outcome.err)) != 1:
+            if whole:
+                if outcome.rc != 0:
+                    problems.append(f"{reader} refused whole results: " + outcome.describe())
+            elif (
+                "Traceback" in outcome.err or outcome.rc != 2 or len(error_lines(outcome.err)) != 1
+            ):
                 problems.append(
                     f"{reader} on the half-written directory (holding {left}): "
                     "not a one-line refusal: " + outcome.describe()
