@@ -361,3 +361,31 @@ def test_the_frontier_joins_offers_rows_by_controller_in_order_of_their_gust_wei
     run_script(DOCS / "helicopter/curves.py", str(tmp_path / "curves.png"), str(saved))
     for name in ("frontier.png", "curves.png"):
         assert (tmp_path / name).stat().st_size > 10_000
+
+
+def test_the_actions_table_gives_the_network_s_gain_on_the_gains():
+    """``docs/helicopter/actions.py``'s table: where r = c a the gain is 1 + c with all of r's
+    energy along a; where r is orthogonal to a the gain is 1 with none; each stratum's steps are
+    shared out over the bins of the error's size (which bin by EDGES)."""
+    actions = runpy.run_path(str(DOCS / "helicopter/actions.py"))
+    rng = np.random.default_rng(0)
+    a = rng.normal(size=(6, 4))
+    orthogonal = np.stack([a[:, 1], -a[:, 0], a[:, 3], -a[:, 2]], axis=1)
+    size = np.array([[0.1], [0.3], [0.3], [3.0], [5.0], [5.0]])
+    flown = {
+        "calm": {"size": size, "a": a, "r": 0.5 * a},
+        "gust": {"size": size, "a": a, "r": orthogonal},
+    }
+    lines = actions["table"](flown)
+    rows = [[c.strip() for c in line.strip("|").split("|")] for line in lines.splitlines()[2:]]
+    assert [(r[0], r[1], r[2]) for r in rows] == [
+        (edge, stratum, share)
+        for edge, share in (
+            ("[0, 0.25)", "16.7%"),
+            ("[0.25, 0.5)", "33.3%"),
+            ("[2, 4)", "16.7%"),
+            ("[4, inf)", "33.3%"),
+        )
+        for stratum in ("calm", "gust")
+    ]
+    assert {(r[1], r[5], r[6]) for r in rows} == {("calm", "1.50", "100%"), ("gust", "1.00", "0%")}
