@@ -6,7 +6,8 @@ import tempfile
 os.environ.setdefault("XLA_FLAGS", "--xla_force_host_platform_device_count=2")
 # one compilation per distinct program for the whole session (and the commands it starts):
 # tests build the same trainers many times over, each a new closure that jit alone would compile
-# again; the cache is this session's own, so nothing carries over between sessions
+# again; the cache is this session's own, so nothing carries over between sessions, unless
+# JAX_COMPILATION_CACHE_DIR names one (.ci/run's, which its suites share one after another)
 RUN = os.environ.get("PYTEST_XDIST_TESTRUNUID")  # one cache for the workers of one run
 CACHE = (
     os.path.join(tempfile.gettempdir(), f"offer-tests-xla-{RUN}")
