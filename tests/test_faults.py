@@ -656,8 +656,10 @@ def room(base, tmp_path_factory) -> int:
         return (stats.f_blocks - stats.f_bfree) * stats.f_frsize
 
 
-def only_the_figure_is_missing(out: Path) -> bool:
-    """Whether a results directory holds every result of a finished run but its figure."""
+def whole_but_the_figure(out: Path) -> bool:
+    """Whether a results directory holds every result of a finished run, each verified against
+    its checksum, the figure aside: missing, or never recorded (``check_complete`` passes where
+    it was neither written nor recorded, as when the disk filled on it)."""
     from offer.errors import InputError
     from offer.experiment.run import check_complete
 
@@ -665,7 +667,7 @@ def only_the_figure_is_missing(out: Path) -> bool:
         check_complete(out)
     except InputError as err:
         return "figure.png" in str(err)
-    return False
+    return True
 
 
 @pytest.mark.parametrize("fraction", [0.1, 0.5, 0.9], ids=["10%", "50%", "90%"])
@@ -694,7 +696,7 @@ def test_a_full_disk_fails_with_one_line_and_leaves_nothing_readable(
         left = sorted(os.listdir(out)) if out.is_dir() else []
         # the disk filled on the last file, the figure (drawn from the results once they are
         # whole and checksummed): the run fails as above, and the results are readable
-        whole = out.is_dir() and only_the_figure_is_missing(out)
+        whole = out.is_dir() and whole_but_the_figure(out)
         for reader in ("plot", "evaluate", "compare", "load_policy"):
             scratch = tmp_path / "scratch" / reader
             scratch.mkdir(parents=True)
