@@ -389,3 +389,11 @@ def test_the_actions_table_gives_the_network_s_gain_on_the_gains():
         for stratum in ("calm", "gust")
     ]
     assert {(r[1], r[5], r[6]) for r in rows} == {("calm", "1.50", "100%"), ("gust", "1.00", "0%")}
+    # r linear in phi (with its bias entry): all of its variance explained; r drawn apart from
+    # phi: about (entries of phi - 1) / steps of it, by chance; the two pooled: some of it
+    phi = np.concatenate([rng.normal(size=(500, 3)), np.ones((500, 1))], axis=1)
+    r = {"calm": phi @ rng.normal(size=(4, 4)), "gust": rng.normal(size=(500, 4))}
+    share = actions["linear_share"]({k: {"phi": phi, "r": v} for k, v in r.items()})
+    found = dict(part.split() for part in share.split(": ")[1].split(", "))
+    assert found["calm"] == "100%" and int(found["gust"][:-1]) <= 2, share
+    assert 2 < int(found["both"][:-1]) < 100, share

@@ -6,7 +6,9 @@ flies FLIGHTS episodes per stratum and run with the mean actions and splits ever
 are binned by the error's size, sqrt of the step's cost (``envs.helicopter.error``); per bin and
 stratum the table gives the steps' share, mean |a| and |r|, and the gain the network puts on
 top of the gains, k = 1 + sum <r, a> / sum |a|^2 (the least-squares multiple of a that r is),
-with the share of r's energy along a. k rising with the error is gain scheduling."""
+with the share of r's energy along a. k rising with the error is gain scheduling. Last, how
+much of r's variance a linear function of phi(s) explains (least squares over the steps): what
+better gains could give, the rest being the network's nonlinear part."""
 
 import sys
 
@@ -35,7 +37,8 @@ def trained(runs: int, episodes: int) -> tuple[offer.Task, dict]:
 
 
 def fly(task: offer.Task, theta: dict, z: jax.Array, key: jax.Array) -> dict[str, jax.Array]:
-    """One episode with the mean actions: per step the error's size, a, r, and whether flown."""
+    """One episode with the mean actions: per step the error's size, phi(s) (dense), a, r, and
+    whether flown."""
     env, policy, features = task.env, task.policy, task.features
     bias = theta["linear"][-1]  # the constant feature's row (phi's last entry)
 
@@ -44,7 +47,9 @@ def fly(task: offer.Task, theta: dict, z: jax.Array, key: jax.Array) -> dict[str
         a = policy.linear.mean(theta["linear"], idx, val) - bias
         r = policy.network.output(theta["network"], idx, val)
         new, _, _ = env.step(jax.random.fold_in(key, t), state, policy.env_action(a + bias + r))
-        return new, {"size": jnp.sqrt(error(state)), "a": a, "r": r, "flown": ~state.done}
+        phi = jnp.zeros(features.dim).at[idx].add(val)
+        step = {"size": jnp.sqrt(error(state)), "phi": phi, "a": a, "r": r}
+        return new, {**step, "flown": ~state.done}
 
     start = env.reset(jax.random.fold_in(key, 1), z)
     return jax.lax.scan(body, start, jnp.arange(env.max_steps))[1]
@@ -93,10 +98,24 @@ def table(flown: dict[str, dict[str, np.ndarray]]) -> str:
     return "\n".join(lines)
 
 
+def linear_share(flown: dict[str, dict[str, np.ndarray]]) -> str:
+    """The share of r's variance (about its mean) that least squares on phi(s) explains, per
+    stratum and over both."""
+    both = {k: np.concatenate([s[k] for s in flown.values()]) for k in ("phi", "r")}
+    shares = []
+    for name, s in {**flown, "both": both}.items():
+        fit, *_ = np.linalg.lstsq(s["phi"], s["r"], rcond=None)
+        left = np.sum((s["r"] - s["phi"] @ fit) ** 2)
+        shares.append(f"{name} {1 - left / np.sum((s['r'] - s['r'].mean(axis=0)) ** 2):.0%}")
+    return "r's variance that a linear function of phi(s) explains: " + ", ".join(shares)
+
+
 def main(runs: int = 4, episodes: int = 10_000, flights: int = 20) -> None:
     """Train, fly both strata, print the table."""
     task, theta = trained(runs, episodes)
-    print(table(steps(task, theta, flights)))
+    flown = steps(task, theta, flights)
+    print(table(flown))
+    print(linear_share(flown))
 
 
 if __name__ == "__main__":
