@@ -32,7 +32,9 @@ def trained(runs: int, episodes: int) -> tuple[offer.Task, dict]:
     config = task.defaults.replace(algo="offer", learner="pgpe", episodes=episodes)
     config = with_learner(config, (), learner_defaults_of(task))
     config = config.replace(eval_every=config.episodes)
-    assert config.episodes * episodes_per_iteration(config) == episodes, "a whole iteration"
+    if config.episodes * episodes_per_iteration(config) != episodes:
+        per = episodes_per_iteration(config)
+        raise SystemExit(f"EPISODES must be a positive multiple of {per} (one PGPE iteration)")
     return task, offer.train(task, config, runs=runs, seed=0).final_state.theta
 
 
