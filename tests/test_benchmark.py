@@ -163,14 +163,17 @@ FOUR = ("offer", "pg", "epopt", "offer+robust")  # the paper's pair, a peer, the
 
 
 @pytest.mark.parametrize(
-    ("tasks", "algos"),
-    [  # the slow suite: one task's sections with four of the seven methods (each method and
-        # learner is its own training; 72 of them cost ten minutes); -m full: two tasks, all
-        pytest.param(TINY_TASKS[1:], FOUR, marks=pytest.mark.slow, id="one-task-four-methods"),
-        pytest.param(TINY_TASKS, None, marks=pytest.mark.full, id="two-tasks"),
+    ("tasks", "algos", "learners"),
+    [  # the slow suite: one task's sections with four of the seven methods under the paper's
+        # learner and PGPE (each method and learner is its own training; 72 of them cost ten
+        # minutes); -m full: two tasks, every method under all three learners
+        pytest.param(
+            TINY_TASKS[1:], FOUR, ("pgpe",), marks=pytest.mark.slow, id="one-task-four-methods"
+        ),
+        pytest.param(TINY_TASKS, None, ("pgpe", "ppo"), marks=pytest.mark.full, id="two-tasks"),
     ],
 )
-def test_the_benchmark_runs_end_to_end_at_a_tiny_budget(tmp_path, capsys, tasks, algos):
+def test_the_benchmark_runs_end_to_end_at_a_tiny_budget(tmp_path, capsys, tasks, algos, learners):
     spec = tomllib.loads(SPEC.read_text())
     spec["tasks"], spec["runs"] = tasks, 2
     if algos is not None:
@@ -178,7 +181,7 @@ def test_the_benchmark_runs_end_to_end_at_a_tiny_budget(tmp_path, capsys, tasks,
     spec["config"] = {"episodes": 40, "eval_every": 20, "eval_episodes": 2}
     assert spec["cells"] == [{"learner": "pgpe"}, {"learner": "ppo"}]
     # 10 draws per iteration (EPOpt keeps 1 in 10): 20 episodes under PGPE, 10 under PPO
-    spec["cells"] = [{"learner": lr, "batch_size": 10} for lr in ("pgpe", "ppo")]
+    spec["cells"] = [{"learner": lr, "batch_size": 10} for lr in learners]
     spec["thresholds"] = {t: v for t, v in spec["thresholds"].items() if t in tasks}
     path = tmp_path / "tiny.toml"
     path.write_text(_toml(spec))
@@ -191,7 +194,7 @@ def test_the_benchmark_runs_end_to_end_at_a_tiny_budget(tmp_path, capsys, tasks,
     left_out = f"{2 * len(tasks)} cell(s) not done, left out"  # the paper's cells, robust too
     assert left_out in (tmp_path / "tables" / "report.md").read_text()
     assert main(["benchmark", str(tmp_path / "tables"), str(out), "--out", str(report_dir)]) == 0
-    methods = spec["algos"] + [f"{a}+{lr}" for lr in ("pgpe", "ppo") for a in spec["algos"]]
+    methods = spec["algos"] + [f"{a}+{lr}" for lr in learners for a in spec["algos"]]
     # equal budgets, from the results: episodes per run = iterations x batch_size, per task
     for task in tasks:
         per_run = {}
@@ -240,9 +243,9 @@ def test_the_benchmark_runs_end_to_end_at_a_tiny_budget(tmp_path, capsys, tasks,
     # a report's directory keeps its cells: overwriting it from fewer sources is refused, and
     # a cell in two sources is too
     assert main(["benchmark", str(out), "--out", str(report_dir)]) == 2
-    assert (
-        f"holds a benchmark with {4 * len(tasks)} cell(s) that none of the sources has"
-        in capsys.readouterr().err
+    lost = 2 * len(learners) * len(tasks)  # the learners' cells, faithful and robust
+    assert f"holds a benchmark with {lost} cell(s) that none of the sources has" in (
+        capsys.readouterr().err
     )
     assert main(["benchmark", str(report_dir), str(out), "--out", str(tmp_path / "x")]) == 2
     assert "is done in both" in capsys.readouterr().err

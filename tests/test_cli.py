@@ -8,6 +8,7 @@ import pytest
 import offer
 from offer import load_results
 from offer.cli import main
+from testkit.reproduce import TINY, check_report
 from testkit.results import RANGES, synthetic_results
 
 FAST = ["--runs", "2", "--episodes", "20", "--eval-every", "10", "--eval-episodes", "2"]
@@ -127,17 +128,14 @@ def test_config_json_is_fully_resolved(tmp_path):
     assert config["task"] == "mountain-car-aliased"
 
 
-TINY = {"runs": 2, "episodes": 20, "eval_every": 10, "eval_episodes": 2}
-
-
+@pytest.mark.full
 @pytest.mark.parametrize(
     ("budget", "letters"),
-    [  # the slow suite: three panels at a tiny budget (the files and tables do not depend on
-        # it): the mountain car, the arm with its forgetting table, the helicopter; -m full:
-        # every panel tiny, and every panel at --quick's own budget (4 x 500, six minutes)
-        pytest.param(TINY, "adf", marks=pytest.mark.slow, id="tiny-three"),
-        pytest.param(TINY, "abcdef", marks=pytest.mark.full, id="tiny"),
-        pytest.param(None, "abcdef", marks=pytest.mark.full, id="quick"),
+    [  # every panel tiny, and every panel at --quick's own budget (4 x 500, six minutes); the
+        # slow suite checks three panels' report at a tiny budget, the uninterrupted run of
+        # tests/test_reproduce_resume.py (the files and tables do not depend on the budget)
+        pytest.param(TINY, "abcdef", id="tiny"),
+        pytest.param(None, "abcdef", id="quick"),
     ],
 )
 def test_reproduce_quick_writes_every_file_of_the_report(
@@ -150,35 +148,7 @@ def test_reproduce_quick_writes_every_file_of_the_report(
     monkeypatch.setattr(study, "PANELS", tuple(p for p in study.PANELS if p.letter in letters))
     out = tmp_path / "report"
     assert main(["reproduce", "--quick", "--out", str(out)]) == 0
-    report = (out / "report.md").read_text()
-    tasks = {
-        "a": "mountain-car-unaliased",
-        "b": "mountain-car-aliased",
-        "c": "mountain-car-4feature",
-        "d": "robot-arm",
-        "e": "robot-arm-continuous",
-        "f": "helicopter-gust",
-    }
-    for letter in letters:
-        assert (out / f"panel-{letter}.png").stat().st_size > 0
-        for name in ("config.json", "curves.csv", "summary.json", "figure.png"):
-            assert (out / f"panel-{letter}" / name).stat().st_size > 0
-        assert f"`{tasks[letter]}`" in report and f"](panel-{letter}.png)" in report
-    # per panel a table of means and one of medians, each with a row per algorithm, then the
-    # claims tested both ways, then the same two tables for the robust preset; the arm's
-    # forgetting table has a row per algorithm too
-    n = len(letters)
-    assert report.count("| algo (mean ± s.e. over runs) |") == 2 * n
-    assert report.count("| algo (median over runs) |") == 2 * n
-    assert report.count("| claim (and our test on the mean) |") == n
-    assert report.count("**Beyond the paper: the robust preset**") == n
-    assert report.count("| offer |") == 4 * n + 1 and report.count("| pg |") == 4 * n + 1
-    for letter in letters:
-        assert (out / f"panel-{letter}" / "robust" / "curves.csv").stat().st_size > 0
-    assert "| algo | safe at the end | ever safe | lost |" in report
-    assert (out / "panel-f" / "episode.png").stat().st_size > 0
-    assert "](panel-f/episode.png)" in report and "| OFFER |" in report
-    assert "Total wall time" in report
+    check_report(out, letters)
     assert main(["reproduce", "--quick", "--out", str(out)]) == 2
     assert "already holds a report" in capsys.readouterr().err
 

@@ -233,27 +233,37 @@ def test_pgpe_helicopter_rows(tmp_path, names):
         assert ("%" in line.split("|")[-2]) == paired, line
 
 
-@pytest.mark.slow
-def test_ppo_allocation_rows(tmp_path):
+ALLOCATION_ROWS = [
+    ("pg", "iid", 0.001),
+    ("pg", "systematic", 0.001),
+    ("offer", "iid", 0.001),
+    ("offer", "systematic", 0.001),
+    ("offer", "iid", 0.25),
+    ("offer", "systematic", 0.25),
+]
+
+
+@pytest.mark.parametrize(
+    "flags",
+    [  # the slow suite: the floor's two rows (both allocations); -m full: all six
+        pytest.param(["--floor"], marks=pytest.mark.slow, id="floor"),
+        pytest.param([], marks=pytest.mark.full, id="every-row"),
+    ],
+)
+def test_ppo_allocation_rows(tmp_path, flags):
     """``python docs/ppo/allocation.py 2 100``: every row its sampler, allocation and floor (pg's
     proposal is p, a floored proposal stays inside [q_min, 1 - q_min]), then the table with each
     systematic row paired with its iid row and each floor row with its floorless row."""
-    out = run_script(DOCS / "ppo/allocation.py", "2", "100")
+    out = run_script(DOCS / "ppo/allocation.py", "2", "100", *flags)
     rows = [json.loads(line) for line in out.splitlines()]
-    assert [(r["algo"], r["allocation"], r["q_min"]) for r in rows] == [
-        ("pg", "iid", 0.001),
-        ("pg", "systematic", 0.001),
-        ("offer", "iid", 0.001),
-        ("offer", "systematic", 0.001),
-        ("offer", "iid", 0.25),
-        ("offer", "systematic", 0.25),
-    ]
-    for r in rows[:2]:
-        assert r["q_gust_range"] == pytest.approx([0.01, 0.01], rel=1e-5)
-    for r in rows[4:]:
-        low, high = r["q_gust_range"]
-        assert 0.25 - 1e-6 <= low and high <= 0.75 + 1e-6
+    expected = ALLOCATION_ROWS[4:] if flags else ALLOCATION_ROWS
+    assert [(r["algo"], r["allocation"], r["q_min"]) for r in rows] == expected
     for r in rows:
+        if r["algo"] == "pg":
+            assert r["q_gust_range"] == pytest.approx([0.01, 0.01], rel=1e-5)
+        if r["q_min"] == 0.25:
+            low, high = r["q_gust_range"]
+            assert 0.25 - 1e-6 <= low and high <= 0.75 + 1e-6
         assert len(r["expected"]) == 2 and all(math.isfinite(x) for x in r["expected"])
     start = json.loads(run_script(DOCS / "ppo/allocation.py", "2", "--start"))
     assert start["algo"] == "start" and len(start["calm"]) == 2
@@ -263,7 +273,9 @@ def test_ppo_allocation_rows(tmp_path):
     cells = [line.split("|")[-3:-1] for line in printed[2:]]
     assert len(cells) == len(rows) + 1
     paired = [[")" in c for c in pair] for pair in cells]  # "(k s.e.)" or "(identical runs)"
-    assert paired == [[False, False], [True, False]] * 2 + [[False, True], [True, True]] + [
+    # systematic rows pair with their iid row; floor rows with their floorless row, if run
+    floors = [[False, not flags], [True, not flags]]
+    assert paired == ([] if flags else [[False, False], [True, False]] * 2) + floors + [
         [False, False]
     ]
 

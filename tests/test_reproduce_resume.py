@@ -14,8 +14,7 @@ from pathlib import Path
 import pytest
 
 from offer.cli import main
-
-TINY = {"runs": 2, "episodes": 20, "eval_every": 10, "eval_episodes": 2}
+from testkit.reproduce import TINY, check_report
 
 
 def masked(report: Path) -> str:
@@ -26,43 +25,26 @@ def masked(report: Path) -> str:
     return re.sub(r"Total wall time: .*\n", "", text)
 
 
-@pytest.fixture
-def compile_cache(tmp_path):
-    """JAX's persistent compilation cache in ``tmp_path`` while the test runs: the trainings
-    after the first of each kind load its programs (a fourth of the time, the same numbers)."""
-    import jax
-    from jax.experimental.compilation_cache import compilation_cache
-
-    options = {
-        "jax_compilation_cache_dir": str(tmp_path / "jax-cache"),
-        "jax_persistent_cache_min_compile_time_secs": 0,
-        "jax_persistent_cache_min_entry_size_bytes": 0,  # its first use sets it: restored too
-    }
-    before = {name: getattr(jax.config, name) for name in options}
-    compilation_cache.reset_cache()
-    for name, value in options.items():
-        jax.config.update(name, value)
-    yield
-    compilation_cache.reset_cache()
-    for name, value in before.items():
-        jax.config.update(name, value)
-
-
 @pytest.mark.slow
 def test_a_stopped_reproduce_resumes_panel_by_panel_to_the_same_report(
-    tmp_path, monkeypatch, capsys, compile_cache
+    tmp_path, monkeypatch, capsys
 ):
-    """Ctrl-C in panel b, then again in its robust half: each time one line naming the
-    --resume that continues it; --resume keeps panel a as it was (not trained again), continues
-    panel b from its checkpoints and writes the report of an uninterrupted run."""
+    """Three panels at a tiny budget (the mountain car, the arm with its forgetting table, the
+    helicopter), uninterrupted: every file and table of the report. Then Ctrl-C in panel d, then
+    again in its robust half: each time one line naming the --resume that continues it; --resume
+    keeps panel a as it was (not trained again), continues panel d from its checkpoints, trains
+    panel f and writes the report of the uninterrupted run."""
     from offer.studies import reproduce as study
 
     monkeypatch.setattr(study, "QUICK", TINY)
-    monkeypatch.setattr(study, "PANELS", study.PANELS[:2])
+    monkeypatch.setattr(study, "PANELS", tuple(p for p in study.PANELS if p.letter in "adf"))
     full, out = tmp_path / "full", tmp_path / "stopped"
     assert main(["reproduce", "--quick", "--out", str(full)]) == 0
+    check_report(full, "adf")
+    assert main(["reproduce", "--quick", "--out", str(full)]) == 2
+    assert "already holds a report" in capsys.readouterr().err
 
-    trained, interrupt_at = [], {out / "panel-b", out / "panel-b" / "robust"}
+    trained, interrupt_at = [], {out / "panel-d", out / "panel-d" / "robust"}
     real = study.train_and_save
 
     def train_and_save(task, configs, runs, seed, folder, **kwargs):
@@ -78,7 +60,7 @@ def test_a_stopped_reproduce_resumes_panel_by_panel_to_the_same_report(
     assert main(command) == 128 + signal.SIGINT
     err = capsys.readouterr().err
     last = err.strip().splitlines()[-1]
-    assert "Traceback" not in err and "stopped at panel b" in last and "complete: a;" in last
+    assert "Traceback" not in err and "stopped at panel d" in last and "complete: a;" in last
     assert last.endswith(f"continue with: offer reproduce --resume --out {out} --quick --lean")
     panel_a = {p: p.read_bytes() for p in (out / "panel-a").rglob("*.csv")}
     stamps = {p: p.stat().st_mtime_ns for p in panel_a}
@@ -99,17 +81,23 @@ def test_a_stopped_reproduce_resumes_panel_by_panel_to_the_same_report(
 
     resume = ["reproduce", "--quick", "--lean", "--resume", "--out", str(out)]
     trained.clear()
-    assert main(resume) == 128 + signal.SIGINT  # stopped again, in panel b's robust half
-    assert "stopped at panel b" in capsys.readouterr().err
-    assert trained == [out / "panel-b", out / "panel-b" / "robust"]
+    assert main(resume) == 128 + signal.SIGINT  # stopped again, in panel d's robust half
+    assert "stopped at panel d" in capsys.readouterr().err
+    assert trained == [out / "panel-d", out / "panel-d" / "robust"]
     trained.clear()
     assert main(resume) == 0
-    assert trained == [out / "panel-b", out / "panel-b" / "robust"]  # never panel a again
+    rest = [
+        out / "panel-d",
+        out / "panel-d" / "robust",
+        out / "panel-f",
+        out / "panel-f" / "robust",
+    ]
+    assert trained == rest  # never panel a again
     assert {p: p.read_bytes() for p in panel_a} == panel_a
     assert {p: p.stat().st_mtime_ns for p in panel_a} == stamps
 
     assert masked(out / "report.md") == masked(full / "report.md")
-    for part in ("panel-a", "panel-a/robust", "panel-b", "panel-b/robust"):
+    for part in (f"panel-{x}{half}" for x in "adf" for half in ("", "/robust")):
         for name in ("curves.csv", "summary.json"):
             assert (out / part / name).read_bytes() == (full / part / name).read_bytes()
         assert not (out / part / "checkpoints").exists() and not (out / part / "params").exists()
