@@ -409,3 +409,33 @@ def test_the_actions_table_gives_the_network_s_gain_on_the_gains():
     found = dict(part.split() for part in share.split(": ")[1].split(", "))
     assert found["calm"] == "100%" and int(found["gust"][:-1]) <= 2, share
     assert 2 < int(found["both"][:-1]) < 100, share
+
+
+def test_the_floor_table_pairs_every_row_with_the_best_by_run():
+    """``docs/example-cartpole-gust/floor.py``'s table: each row minus ``fixed-is``'s, the mean
+    and s.e. of the per-run differences (by hand: 1, 3 and 5 -> +3.0 ± 1.2), blank for the best."""
+    floor = runpy.run_path(str(DOCS / "example-cartpole-gust/floor.py"))
+    best = {"row": "fixed-is", "q_min": 0.001, "expected": [10.0, 20.0, 30.0]}
+    other = {"row": "offer-q-min-0.25", "q_min": 0.25, "expected": [11.0, 23.0, 35.0]}
+    for r in (best, other):
+        r |= {"calm": r["expected"], "gust": r["expected"], "q_gust_final": [0.5, 0.5, 0.5]}
+    lines = floor["table"]([best, other]).splitlines()
+    assert lines[2].endswith("| 0.50 |  |")
+    se = np.std([1.0, 3.0, 5.0], ddof=1) / np.sqrt(3)  # 1.15
+    assert lines[3].endswith(f"| +3.0 ± {se:.1f} ({3 / se:.1f} s.e.) |"), lines[3]
+    assert "| 20.0 ± 5.8 |" in lines[2]  # mean 20, s.e. 10 / sqrt(3)
+
+
+@pytest.mark.slow
+def test_floor_rows():
+    """``python docs/example-cartpole-gust/floor.py 2 20 fixed-is offer-q-min-0.25``: each row
+    its sampler and floor (the floored proposal inside [q_min, 1 - q_min]); an unknown row is
+    refused naming the rows."""
+    path = DOCS / "example-cartpole-gust/floor.py"
+    out = run_script(path, "2", "20", "fixed-is", "offer-q-min-0.25")
+    rows = [json.loads(line) for line in out.splitlines()]
+    assert [(r["algo"], r["q_min"]) for r in rows] == [("fixed-is", 0.001), ("offer", 0.25)]
+    assert all(0.25 - 1e-6 <= q <= 0.75 + 1e-6 for q in rows[1]["q_gust_final"])
+    assert all(len(r["expected"]) == 2 and all(map(math.isfinite, r["expected"])) for r in rows)
+    with pytest.raises(SystemExit, match="unknown row"):
+        run_script(path, "2", "no-such-row")

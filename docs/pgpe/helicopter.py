@@ -16,6 +16,7 @@ import argparse
 import json
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import jax
@@ -79,6 +80,15 @@ ROWS |= {
     "ppo-pg-residual-lr-3e-06": ("pg", {**PPO, "adam_lr": 3e-6, "policy": "residual"}),
     "ppo-offer-residual-lr-3e-06": ("offer", {**PPO, "adam_lr": 3e-6, "policy": "residual"}),
 }
+ROWS |= {  # PPO with the 64x64 network (issue 42): the step x the action noise's initial std
+    f"ppo-{algo}-residual-64-lr-{lr:g}-std-{std:g}": (
+        algo,
+        {**PPO, "adam_lr": lr, "policy": f"residual-64-std-{std:g}"},
+    )
+    for algo in ("pg", "offer")
+    for lr in (3e-7, 3e-6)
+    for std in (0.002, 0.02)
+}
 FRONTIER = (0.0025, 0.005, 0.02, 0.04)  # true P(gust) to train at; every row is evaluated at 0.01
 ROWS |= {  # the calm-gust frontier (issue 42): OFFER trained at another gust weight
     f"{name}-pgust-{p:g}": (ROWS[name][0], {**ROWS[name][1], "p_gust": p})
@@ -89,7 +99,18 @@ POLICIES = {  # "residual" is 32x32, as its rows were measured; "residual-W" is 
     "linear": lambda t: t,
     "residual": lambda t: with_residual(t, (32, 32)),
     **{f"residual-{w}": lambda t, w=w: with_residual(t, (w, w)) for w in (32, 64, 128)},
+    **{  # PPO's Gaussian starts its learned std at the task's sigma, 0.02: or at a smaller one
+        f"residual-64-std-{std:g}": lambda t, std=std: with_residual(with_sigma(t, std), (64, 64))
+        for std in (0.002, 0.02)
+    },
 }
+
+
+def with_sigma(task: offer.Task, sigma: float) -> offer.Task:
+    """The task with its linear Gaussian controller's sigma (PPO's initial std) set to ``sigma``."""
+    return replace(task, policy=replace(task.policy, sigma=sigma))
+
+
 START = 2792  # the baseline controller's expected cost (docs/helicopter/README.md)
 
 
