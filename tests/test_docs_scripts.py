@@ -412,9 +412,9 @@ def test_the_actions_table_gives_the_network_s_gain_on_the_gains():
 
 
 def test_the_floor_table_pairs_every_row_with_the_best_by_run():
-    """``docs/example-cartpole-gust/floor.py``'s table: each row minus ``fixed-is``'s, the mean
+    """``docs/benchmark/cartpole_floor.py``'s table: each row minus ``fixed-is``'s, the mean
     and s.e. of the per-run differences (by hand: 1, 3 and 5 -> +3.0 ± 1.2), blank for the best."""
-    floor = runpy.run_path(str(DOCS / "example-cartpole-gust/floor.py"))
+    floor = runpy.run_path(str(DOCS / "benchmark/cartpole_floor.py"))
     best = {"row": "fixed-is", "q_min": 0.001, "expected": [10.0, 20.0, 30.0]}
     other = {"row": "offer-q-min-0.25", "q_min": 0.25, "expected": [11.0, 23.0, 35.0]}
     for r in (best, other):
@@ -428,10 +428,10 @@ def test_the_floor_table_pairs_every_row_with_the_best_by_run():
 
 @pytest.mark.slow
 def test_floor_rows():
-    """``python docs/example-cartpole-gust/floor.py 2 20 fixed-is offer-q-min-0.25``: each row
+    """``python docs/benchmark/cartpole_floor.py 2 20 fixed-is offer-q-min-0.25``: each row
     its sampler and floor (the floored proposal inside [q_min, 1 - q_min]); an unknown row is
     refused naming the rows."""
-    path = DOCS / "example-cartpole-gust/floor.py"
+    path = DOCS / "benchmark/cartpole_floor.py"
     out = run_script(path, "2", "20", "fixed-is", "offer-q-min-0.25")
     rows = [json.loads(line) for line in out.splitlines()]
     assert [(r["algo"], r["q_min"]) for r in rows] == [("fixed-is", 0.001), ("offer", 0.25)]

@@ -7,8 +7,8 @@ evaluates every final policy with 100 episodes per stratum under common random n
 (``studies.helicopter.final_strata``), so rows pair by run. One JSON line per row; ``--table``
 prints the markdown table, every row minus ``fixed-is`` paired by run:
 
-    python docs/example-cartpole-gust/floor.py 48 > docs/example-cartpole-gust/floor.jsonl
-    python docs/example-cartpole-gust/floor.py --table docs/example-cartpole-gust/floor.jsonl
+    python docs/benchmark/cartpole_floor.py 48 > docs/benchmark/cartpole-floor.jsonl
+    python docs/benchmark/cartpole_floor.py --table docs/benchmark/cartpole-floor.jsonl
 """
 
 import json
