@@ -161,13 +161,22 @@ def row(name: str, runs: int, episodes: int, episodes_per_stratum: int = 100) ->
     }
 
 
-def start_row(runs: int, episodes_per_stratum: int = 100) -> dict:
+STARTS = {  # a start row: (policy, learner); PPO's evaluates the start with its initial std
+    "start": ("linear", "paper"),
+    **{
+        f"start-ppo-residual-64-std-{s:g}": (f"residual-64-std-{s:g}", "ppo") for s in (0.002, 0.02)
+    },
+}
+
+
+def start_row(runs: int, name: str = "start", episodes_per_stratum: int = 100) -> dict:
     """The baseline controller (the policy's initial theta), evaluated as the rows are."""
-    task = offer.make("helicopter-gust")
+    policy, learner = STARTS[name]
+    task = trained_task(POLICIES[policy](offer.make("helicopter-gust")), learner)
     theta = jax.vmap(task.policy.init)(jax.random.split(jax.random.PRNGKey(0), runs))
     final = final_strata(task, theta, episodes=episodes_per_stratum)
     return {
-        "row": "start",
+        "row": name,
         "runs": runs,
         "expected": final.combined.tolist(),
         "calm": final.cost[:, 0].tolist(),
@@ -230,11 +239,11 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("runs", nargs="?", type=int, default=8)
     parser.add_argument("episodes", nargs="?", type=int, default=10_000)
-    parser.add_argument("--rows", nargs="+", choices=["start", *ROWS], default=list(ROWS))
+    parser.add_argument("--rows", nargs="+", choices=[*STARTS, *ROWS], default=list(ROWS))
     args = parser.parse_args()
     for name in args.rows:
-        if name == "start":
-            print(json.dumps(start_row(args.runs)), flush=True)
+        if name in STARTS:
+            print(json.dumps(start_row(args.runs, name)), flush=True)
             continue
         print(json.dumps(row(name, args.runs, args.episodes)), flush=True)
 
