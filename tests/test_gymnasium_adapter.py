@@ -9,6 +9,7 @@ import pytest
 import offer
 from offer.adapters import gymnasium as gymnasium_task
 from offer.adapters.gymnasium_adapter import GymnasiumEnv
+from offer.core.learner import trained_task
 from offer.core.rollout import episode_noise
 from offer.core.task import is_host
 from offer.envvars import Bernoulli, Normal, Product
@@ -48,8 +49,10 @@ def replay(make_env, apply, task, traj, keys, z, theta, owner):
             idx, val = task.features(jnp.asarray(obs, jnp.float32).reshape(-1))
             np.testing.assert_array_equal(traj.idx[b, t], idx, err_msg=f"idx b={b} t={t}")
             np.testing.assert_allclose(traj.val[b, t], val, rtol=1e-6, err_msg=f"b={b} t={t}")
-            action, dist = task.policy.act(theta[owner[b]], idx, val, noise[t])
-            np.testing.assert_array_equal(traj.action[b, t], action, err_msg=f"b={b} t={t}")
+            theta_b = jax.tree.map(lambda x, b=b: x[owner[b]], theta)  # a pytree too
+            action, dist = task.policy.act(theta_b, idx, val, noise[t])
+            # to the last bit but one: the jitted batch may fuse mean + std * eps (one rounding)
+            np.testing.assert_allclose(traj.action[b, t], action, rtol=1e-6, err_msg=f"b={b} t={t}")
             np.testing.assert_allclose(traj.dist[b, t], dist, rtol=1e-6, err_msg=f"b={b} t={t}")
             a = np.asarray(task.policy.env_action(traj.action[b, t]))
             a = int(a) if a.ndim == 0 else a.astype(np.float32).reshape(env.action_space.shape)
@@ -104,6 +107,44 @@ def test_pendulum_transitions_equal_stepping_by_hand():
     np.testing.assert_array_equal(lengths, [200, 200, 200])  # truncated by the time limit
     # actions beyond the torque bound are recorded as drawn (the env clips them)
     assert np.abs(np.asarray(traj.action)).max() > task.env.action_space.high[0]
+
+
+def pendulum_task():
+    return gymnasium_task("Pendulum-v1", Product(heavy=Bernoulli(0.5)), set_mass)
+
+
+POLICY_KINDS = {  # a continuous task's policies, each as PPO trains it (with a learned std)
+    "linear": lambda t: t,
+    "squashed": offer.with_squashed,
+    "mlp": lambda t: offer.with_mlp(t, hidden=(8,)),
+    "residual": lambda t: offer.with_residual(t, (8,)),
+}
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("kind", list(POLICY_KINDS))
+def test_ppo_trains_a_continuous_task_with_every_policy(kind):
+    """learner=ppo on Pendulum (a Gaussian on a Box; issue 43: a raw JAX TypeError before, the
+    host's rollout given the task's own policy for PPO's parameters): every policy trains, every
+    final parameter finite."""
+    task = POLICY_KINDS[kind](pendulum_task())
+    config = offer.Config(learner="ppo", batch_size=3, episodes=2, eval_every=2, eval_episodes=2)
+    curves = offer.train(task, config, runs=2, seed=0)
+    assert np.all(np.isfinite(curves.penalty)) and np.all(curves.env_steps[:, -1] == 2 * 3 * 200)
+    assert all(np.all(np.isfinite(x)) for x in jax.tree.leaves(curves.final_state.theta))
+
+
+def test_the_host_rollout_acts_with_ppo_s_learned_std():
+    """The host's rollout of PPO's policy (the task's Gaussian with a learned log std, here 3
+    where the task's sigma is 0.5): every step replayed by hand with that policy."""
+    task = pendulum_task()
+    ppo = trained_task(task, "ppo")
+    assert task.policy.sigma < 1.0  # so the task's own policy would not replay these actions
+    params = {"mean": random_theta(task, 3, 0.5), "log_std": jnp.full((3, 1), np.log(3.0))}
+    keys = jax.random.split(jax.random.PRNGKey(2), 3)
+    z, owner = jnp.array([[0.0], [1.0], [1.0]]), jnp.arange(3)
+    traj = ppo.env.rollout_batch(keys, ppo, params, z, owner)
+    replay(lambda: gymnasium.make("Pendulum-v1"), set_mass, ppo, traj, keys, z, params, owner)
 
 
 def test_a_squashed_policy_sends_actions_inside_the_box():

@@ -92,6 +92,7 @@ class Trainer:
     draw: Callable[[RunState], tuple[RunState, jax.Array, jax.Array, jax.Array]]  # a batch
     follow: Callable[[RunState, jax.Array, jax.Array], tuple[Params, jax.Array]]  # a batch
     learn_batch: Callable[[RunState, Trajectory, jax.Array], RunState]  # a batch of runs
+    task: Task  # the task as the learner trains it (``trained_task``: PPO's learned std)
 
 
 POLICY_INIT = 0x9E37  # folded into a run's key for its policy's initial parameters
@@ -229,7 +230,7 @@ def make_train(task: Task, config: Config, chunk_length: int | None = None) -> T
         states, _ = jax.lax.scan(iteration, states, None, length=chunk_length)
         return evaluate(states)
 
-    return Trainer(init, learn, chunk, evaluate, draw, follow, learn_batch)
+    return Trainer(init, learn, chunk, evaluate, draw, follow, learn_batch, task)
 
 
 @dataclass(frozen=True)
@@ -266,10 +267,12 @@ class Curves:
 
 
 def host_chunk(
-    task: Task, trainer: Trainer, eval_every: int
+    trainer: Trainer, eval_every: int
 ) -> Callable[[RunState], tuple[RunState, EvalPoint]]:
     """``chunk`` for an environment stepped on the host (Gymnasium): the same jitted draw and
-    learning step around the host's rollout, then an evaluation (rolled out on the host too)."""
+    learning step around the host's rollout of the trainer's own task (PPO's policy acts with its
+    learned std), then an evaluation (rolled out on the host too)."""
+    task = trainer.task
     draw, follow = jax.jit(trainer.draw), jax.jit(trainer.follow)
     learn_batch = jax.jit(trainer.learn_batch)
 
@@ -345,7 +348,7 @@ def train(
     for length in set(lengths):
         part = trainer if length == config.eval_every else make_train(task, config, length)
         if is_host(task.env):
-            chunks[length] = host_chunk(task, part, length)
+            chunks[length] = host_chunk(part, length)
         else:
             chunks[length], _ = parallel_over_runs(part.chunk, states, devices)
     if is_host(task.env):
