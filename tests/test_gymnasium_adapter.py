@@ -134,6 +134,37 @@ def test_ppo_trains_a_continuous_task_with_every_policy(kind):
     assert all(np.all(np.isfinite(x)) for x in jax.tree.leaves(curves.final_state.theta))
 
 
+PENDULUM_FILE = """
+import offer
+from offer.envvars import Bernoulli, Product
+
+
+def set_mass(env, z):
+    env.unwrapped.m = 1.0 + z["heavy"]
+
+
+def make_task():
+    return offer.adapters.gymnasium("Pendulum-v1", Product(heavy=Bernoulli(0.5)), set_mass)
+"""
+
+
+@pytest.mark.slow
+def test_offer_run_trains_a_continuous_gymnasium_task_file_with_ppo(tmp_path):
+    """``offer run pendulum.py:make_task --set learner=ppo`` (the issue's crash, from the command
+    line): exit 0 and the run's results, every final penalty finite."""
+    from offer.cli import main
+
+    (tmp_path / "pendulum.py").write_text(PENDULUM_FILE)
+    out = tmp_path / "res"
+    flags = ["--runs", "2", "--episodes", "2", "--eval-every", "2", "--eval-episodes", "2"]
+    spec = f"{tmp_path / 'pendulum.py'}:make_task"
+    argv = ["run", spec, "--set", "learner=ppo", "--set", "batch_size=3", *flags]
+    assert main([*argv, "--out", str(out)]) == 0
+    summary = offer.load_results(out)["summary"]
+    assert set(summary) == {"offer", "pg"}
+    assert all(np.isfinite(s["penalty"]["mean"]) for s in summary.values())
+
+
 def test_the_host_rollout_acts_with_ppo_s_learned_std():
     """The host's rollout of PPO's policy (the task's Gaussian with a learned log std, here 3
     where the task's sigma is 0.5): every step replayed by hand with that policy."""
