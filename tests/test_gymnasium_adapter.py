@@ -35,8 +35,9 @@ def random_theta(task, runs, scale, seed=0):
     return jnp.asarray(rng.normal(scale=scale, size=shape), jnp.float32)
 
 
-def replay(make_env, apply, task, traj, keys, z, theta, owner):
-    """Step a fresh env by hand with the recorded actions; check every recorded entry."""
+def replay(make_env, apply, task, traj, keys, z, theta, owner, action_rtol=0.0):
+    """Step a fresh env by hand with the recorded actions; check every recorded entry (each
+    action bit for bit, or to ``action_rtol``)."""
     lengths = []
     for b in range(keys.shape[0]):
         z_b = {n: float(v) for n, v in task.envvars.unflatten(z[b]).items()}
@@ -51,8 +52,9 @@ def replay(make_env, apply, task, traj, keys, z, theta, owner):
             np.testing.assert_allclose(traj.val[b, t], val, rtol=1e-6, err_msg=f"b={b} t={t}")
             theta_b = jax.tree.map(lambda x, b=b: x[owner[b]], theta)  # a pytree too
             action, dist = task.policy.act(theta_b, idx, val, noise[t])
-            # to the last bit but one: the jitted batch may fuse mean + std * eps (one rounding)
-            np.testing.assert_allclose(traj.action[b, t], action, rtol=1e-6, err_msg=f"b={b} t={t}")
+            np.testing.assert_allclose(
+                traj.action[b, t], action, rtol=action_rtol, atol=0, err_msg=f"b={b} t={t}"
+            )
             np.testing.assert_allclose(traj.dist[b, t], dist, rtol=1e-6, err_msg=f"b={b} t={t}")
             a = np.asarray(task.policy.env_action(traj.action[b, t]))
             a = int(a) if a.ndim == 0 else a.astype(np.float32).reshape(env.action_space.shape)
@@ -175,7 +177,8 @@ def test_the_host_rollout_acts_with_ppo_s_learned_std():
     keys = jax.random.split(jax.random.PRNGKey(2), 3)
     z, owner = jnp.array([[0.0], [1.0], [1.0]]), jnp.arange(3)
     traj = ppo.env.rollout_batch(keys, ppo, params, z, owner)
-    replay(lambda: gymnasium.make("Pendulum-v1"), set_mass, ppo, traj, keys, z, params, owner)
+    # to 1e-6: the jitted batch may fuse mean + std * eps into one rounding (1 ulp, measured)
+    replay(lambda: gymnasium.make("Pendulum-v1"), set_mass, ppo, traj, keys, z, params, owner, 1e-6)
 
 
 def test_a_squashed_policy_sends_actions_inside_the_box():
